@@ -1,0 +1,120 @@
+"""Wheel-rail normal contact split into sections along the rail, and the tangential force.
+
+Normal force. The contact zone is cut into sections of length ds, fixed relative to the wheel
+centre. Section i at offset s_i sees the penetration
+    delta_i = u_c - w_rail(x_i) + z_rail(x_i) - e(s_i, theta),
+with u_c the displacement of the body in contact (down positive), w_rail the rail deflection (down
+positive, from the beam's shape functions), z_rail the rail surface height (irregularities and the
+initial shape, up positive) and e the height of the wheel's tread above its lowest round-wheel
+point, from the truncated Fourier series R(phi). Each section carries a Winkler load
+    f_i = c_w ds delta_i (1 + D ddelta_i/dt) + c_d ddelta_i/dt,   f_i >= 0 (no tension),
+with c_w = 3 K_H / (4 sqrt(2 R)) so that on a round wheel the sections sum exactly to Hertz's
+F = K_H delta^(3/2) (the force-approach law with exponent n = 3/2 of Tab. 1), while a flat gets the
+force its real gap shape gives. D = 3 (1 - e^2) / (4 delta_dot_max) is the Lankarani-Nikravesh
+hysteresis damping with Tab. 1's restitution e and maximal penetration velocity, and c_d spreads
+C_bg1 (Tab. 1's linear contact damping) over the static contact length.
+
+Tangential force. The wheel spins with its own angular velocity omega (polar inertia J per wheel,
+no drive or brake torque); creepage xi = (V - omega r_c) / V at the contact radius r_c gives the
+longitudinal force F_t = -mu N (2/pi) arctan(xi / xi_sat): linear for small creep, saturating at
+Coulomb's mu N. It acts on the wheel's spin only (the track model is vertical).
+
+K_H follows Hertz for the elliptical contact of a wheel (rolling radius R_W, conical tread) on a
+rail head of crown radius R_rail (Johnson, Contact Mechanics, ch. 4).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+from scipy.optimize import brentq
+from scipy.special import ellipe, ellipk
+
+from .params import ContactParams, RailParams, WheelParams
+from .wheel import TABLE_SIZE
+
+
+def effective_modulus_pa(wheel: WheelParams, rail: RailParams) -> float:
+    return 1.0 / ((1 - wheel.poisson_ratio**2) / wheel.youngs_modulus_pa
+                  + (1 - rail.poisson_ratio**2) / rail.youngs_modulus_pa)
+
+
+def hertz_constant(wheel: WheelParams, rail: RailParams) -> float:
+    """K_H in F = K_H delta^(3/2) for the wheel on the rail head (elliptical Hertz contact).
+
+    Johnson, Contact Mechanics, sec. 4.2: with relative curvatures A <= B, semi-axes a >= b and
+    e^2 = 1 - b^2/a^2: B/A = (E(e)/(1 - e^2) - K(e)) / (K(e) - E(e)),
+    a^3 = 3 F (K - E) / (2 pi E* e^2 A), delta = 3 F K / (2 pi E* a).
+    """
+    curv_a, curv_b = sorted((0.5 / wheel.radius_m, 0.5 / rail.head_transverse_radius_m))
+    e_star = effective_modulus_pa(wheel, rail)
+    force = 1.0
+    if curv_b / curv_a - 1.0 < 1e-9:  # circular contact
+        r_e = 0.5 / curv_a
+        a = (3.0 * force * r_e / (4.0 * e_star)) ** (1.0 / 3.0)
+        return force / (a * a / r_e) ** 1.5
+
+    def mismatch(e2: float) -> float:
+        k, e = ellipk(e2), ellipe(e2)
+        return (e / (1.0 - e2) - k) / (k - e) - curv_b / curv_a
+
+    e2 = brentq(mismatch, 1e-10, 1.0 - 1e-14, xtol=1e-15)
+    k, e = ellipk(e2), ellipe(e2)
+    a = (3.0 * force * (k - e) / (2.0 * math.pi * e_star * e2 * curv_a)) ** (1.0 / 3.0)
+    delta = 3.0 * force * k / (2.0 * math.pi * e_star * a)
+    return force / delta**1.5
+
+
+def winkler_coefficient(wheel: WheelParams, rail: RailParams) -> float:
+    """c_w [N/m^2]: sectional bedding that sums to Hertz's law on a round wheel."""
+    return 3.0 * hertz_constant(wheel, rail) / (4.0 * math.sqrt(2.0 * wheel.radius_m))
+
+
+def static_contact_half_length_m(load_n: float, wheel: WheelParams, rail: RailParams) -> float:
+    """Half-length of the loaded sections (Winkler model) under a static load on a round wheel."""
+    delta = (load_n / hertz_constant(wheel, rail)) ** (2.0 / 3.0)
+    return math.sqrt(2.0 * wheel.radius_m * delta)
+
+
+def section_damping_coefficient(contact: ContactParams, load_n: float, wheel: WheelParams,
+                                rail: RailParams) -> float:
+    """C_bg1 spread over the sections of the static contact length [N s/m per section]."""
+    length = 2.0 * static_contact_half_length_m(load_n, wheel, rail)
+    return contact.linear_damping_n_s_m * contact.section_length_m / length
+
+
+def hysteresis_factor(contact: ContactParams) -> float:
+    return 3.0 * (1.0 - contact.restitution**2) / (4.0 * contact.max_penetration_velocity_m_s)
+
+
+def creep_force_n(normal_force_n, creepage, friction_coefficient, creep_saturation):
+    return -friction_coefficient * normal_force_n * (2.0 / np.pi) * np.arctan(creepage / creep_saturation)
+
+
+# --- kernels ----------------------------------------------------------------------------------
+
+@njit(cache=True)
+def table_radius(table, radius, phi):
+    pos = (phi % (2.0 * math.pi)) * (TABLE_SIZE / (2.0 * math.pi))
+    i = int(pos)
+    if i >= TABLE_SIZE:
+        i = TABLE_SIZE - 1
+    frac = pos - i
+    return radius + (1.0 - frac) * table[i] + frac * table[i + 1]
+
+
+@njit(cache=True)
+def tread_height(table, radius, theta, s):
+    """Height e(s) of the tread above the round wheel's lowest point, at horizontal offset s.
+
+    The tread point below the centre at offset s lies at spatial angle psi (from the downward
+    vertical, positive ahead) with R(theta + psi) sin(psi) = s: two fixed-point steps, exact to
+    well below a nanometre for |s| < 0.1 m; then its depth below the centre is sqrt(R^2 - s^2).
+    """
+    psi = s / radius
+    r = table_radius(table, radius, theta + psi)
+    psi = math.asin(min(1.0, s / r))
+    r = table_radius(table, radius, theta + psi)
+    return radius - math.sqrt(r * r - s * s)

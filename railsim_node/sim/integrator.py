@@ -1,0 +1,495 @@
+"""HHT-alpha time stepping of the wheel-track system with Newton-Raphson on the local nonlinearities.
+
+The system M a + C v + K u = F + f_nl(u, v) is linear except for f_nl: the wheel-rail contact
+sections and the unilateral pads of hanging sleepers. Both act on a handful of DOFs ("the local
+set" I). With HHT-alpha (Hilber, Hughes & Taylor 1977) the effective matrix
+    K_eff = c0 M + (1 + alpha) c1 C + (1 + alpha) K
+is constant, so it is factorised once, and one step is
+    u* = K_eff^-1 b_n                              (one sparse LU solve, the free response)
+    y = u*_I + (1 + alpha) G f_nl(y),  G = [K_eff^-1]_II   (Newton on the few local DOFs)
+    u_{n+1} = u* + (1 + alpha) sum_j f_nl,j K_eff^-1 e_j  (precomputed columns of K_eff^-1)
+which is exactly the monolithic Newton-Raphson solution of the implicit step, at the cost of one
+solve. A Newton iteration that does not converge stops the run with a status; it never carries on.
+
+Everything here is numba-compiled; `simulation.py` holds the Python side.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from .contact import tread_height
+
+# Output layout of the per-wheel sample array.
+W_NORMAL, W_TANGENTIAL, W_PENETRATION, W_RAIL_W, W_RAIL_V, W_RAIL_A, W_X, W_THETA, W_OMEGA, \
+    W_CONTACT_LENGTH, W_FIELDS = range(11)
+# Running statistics layout (per wheel, then global).
+S_PEAK_F, S_PEAK_F_T, S_SUM_F, S_LOSS_START, S_LOSS_LONGEST, S_PEAK_W, S_LOSS_TOTAL, S_WHEEL_FIELDS = range(8)
+G_PEAK_SLEEPER_A, G_PEAK_SLEEPER_A_T, G_NEWTON_TOTAL, G_NEWTON_MAX, G_FIELDS = range(5)
+
+STATUS_OK, STATUS_NEWTON_FAILED = 0, 1
+MAX_LOCAL = 256
+
+
+@njit(cache=True)
+def hht_coefficients(dt, alpha):
+    beta = (1.0 - alpha) ** 2 / 4.0
+    gamma = 0.5 - alpha
+    return np.array([1.0 / (beta * dt * dt), gamma / (beta * dt), 1.0 / (beta * dt),
+                     1.0 / (2.0 * beta) - 1.0, gamma / beta - 1.0, dt * (gamma / (2.0 * beta) - 1.0),
+                     gamma, alpha, dt])
+
+
+@njit(cache=True)
+def csr_matvec_add(indptr, indices, data, x, out, scale):
+    for i in range(out.size):
+        acc = 0.0
+        for k in range(indptr[i], indptr[i + 1]):
+            acc += data[k] * x[indices[k]]
+        out[i] += scale * acc
+
+
+@njit(cache=True)
+def lu_solve(lptr, lidx, lval, uptr, uidx, uval, udiag, perm_r, perm_c, b, work, x):
+    """x = A^-1 b from SuperLU factors Pr A Pc = L U (L unit lower, diagonals taken out)."""
+    n = b.size
+    for i in range(n):
+        work[perm_r[i]] = b[i]
+    for j in range(n):
+        xj = work[j]
+        if xj != 0.0:
+            for k in range(lptr[j], lptr[j + 1]):
+                work[lidx[k]] -= lval[k] * xj
+    for j in range(n - 1, -1, -1):
+        xj = work[j] / udiag[j]
+        work[j] = xj
+        if xj != 0.0:
+            for k in range(uptr[j], uptr[j + 1]):
+                work[uidx[k]] -= uval[k] * xj
+    for i in range(n):
+        x[i] = work[perm_c[i]]
+
+
+@njit(cache=True)
+def shape4(xi, h, phi, out):
+    s = 1.0 / (1.0 + phi)
+    out[0] = s * (2 * xi**3 - 3 * xi**2 - phi * xi + 1 + phi)
+    out[1] = s * h * (xi**3 - (2 + phi / 2) * xi**2 + (1 + phi / 2) * xi)
+    out[2] = s * (-2 * xi**3 + 3 * xi**2 + phi * xi)
+    out[3] = s * h * (xi**3 - (1 - phi / 2) * xi**2 - (phi / 2) * xi)
+
+
+@njit(cache=True)
+def rail_field_at(x, h, phi, rail_w, rail_t, field):
+    """Beam field (displacement, velocity or acceleration vector) at window position x."""
+    n_el = rail_w.size - 1
+    e = int(math.floor(x / h))
+    if e < 0 or e >= n_el:
+        return 0.0
+    n = np.empty(4)
+    shape4(x / h - e, h, phi, n)
+    return (n[0] * field[rail_w[e]] + n[1] * field[rail_t[e]]
+            + n[2] * field[rail_w[e + 1]] + n[3] * field[rail_t[e + 1]])
+
+
+@njit(cache=True)
+def surface_at(x_world, surf, surf_origin, surf_dx):
+    pos = (x_world - surf_origin) / surf_dx
+    i = int(math.floor(pos))
+    if i < 0 or i + 1 >= surf.size:
+        return 0.0
+    f = pos - i
+    return (1.0 - f) * surf[i] + f * surf[i + 1]
+
+
+@njit(cache=True)
+def prepare_local(wheel_x, wheel_theta, window_origin, sections, tables, radii, contact_dof,
+                  h, phi, rail_w, rail_t, surf, surf_origin, surf_dx,
+                  gap_r, gap_s, loc_of, loc_dofs, sec_elem, sec_n, sec_base, sec_tread, sec_loc):
+    """Build the local DOF set and each section's geometry for the wheel positions given.
+
+    Returns the size of the local set. loc_of[dof] is the local index (set to -1 again by
+    `clear_local`). sec_loc[w, i, 0] is the local index of the contact DOF, [1..4] those of the
+    element's DOFs (-1: section off the rail)."""
+    m = 0
+    n_el = rail_w.size - 1
+    for w in range(wheel_x.size):
+        cd = contact_dof[w]
+        if loc_of[cd] < 0:
+            loc_of[cd] = m
+            loc_dofs[m] = cd
+            m += 1
+        for i in range(sections.size):
+            x = wheel_x[w] + sections[i]
+            e = int(math.floor(x / h))
+            if e < 0 or e >= n_el:
+                sec_loc[w, i, 0] = -1
+                continue
+            sec_elem[w, i] = e
+            shape4(x / h - e, h, phi, sec_n[w, i])
+            sec_tread[w, i] = tread_height(tables[w], radii[w], wheel_theta[w], sections[i])
+            sec_base[w, i] = surface_at(window_origin + x, surf, surf_origin, surf_dx) - sec_tread[w, i]
+            sec_loc[w, i, 0] = loc_of[cd]
+            dofs4 = (rail_w[e], rail_t[e], rail_w[e + 1], rail_t[e + 1])
+            for k in range(4):
+                d = dofs4[k]
+                if loc_of[d] < 0:
+                    loc_of[d] = m
+                    loc_dofs[m] = d
+                    m += 1
+                sec_loc[w, i, k + 1] = loc_of[d]
+    for g in range(gap_r.size):
+        for d in (gap_r[g], gap_s[g]):
+            if d >= 0 and loc_of[d] < 0:
+                loc_of[d] = m
+                loc_dofs[m] = d
+                m += 1
+    return m
+
+
+@njit(cache=True)
+def clear_local(m, loc_of, loc_dofs):
+    for j in range(m):
+        loc_of[loc_dofs[j]] = -1
+
+
+@njit(cache=True)
+def local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand, wheel_par, dt, static,
+                 gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn,
+                 loc_of, phi_out, jac_out, delta_out, force_out):
+    """Nonlinear forces phi(y) on the local DOFs and their derivative d phi / d y.
+
+    wheel_par[w] = (c_w ds, D, c_d). Velocities: backward difference of each section's
+    penetration (sections move with the wheel); Newmark-consistent for the pads. `static`
+    drops all rate terms. delta_out/force_out receive each section's penetration and force."""
+    for j in range(m):
+        phi_out[j] = 0.0
+        for k in range(m):
+            jac_out[j, k] = 0.0
+    n_w, n_sec = sec_base.shape
+    for w in range(n_w):
+        cwds, hyst, cdmp = wheel_par[w, 0], wheel_par[w, 1], wheel_par[w, 2]
+        for i in range(n_sec):
+            force_out[w, i] = 0.0
+            if sec_loc[w, i, 0] < 0 or not cand[w, i]:
+                delta_out[w, i] = -1.0
+                continue
+            lc = sec_loc[w, i, 0]
+            delta = y[lc] + sec_base[w, i]
+            for k in range(4):
+                delta -= sec_n[w, i, k] * y[sec_loc[w, i, k + 1]]
+            delta_out[w, i] = delta
+            if delta <= 0.0:
+                continue
+            if static:
+                rate, drate = 0.0, 0.0
+            else:
+                rate = (delta - delta_prev[w, i]) / dt
+                drate = 1.0 / dt
+            f = cwds * delta * (1.0 + hyst * rate) + cdmp * rate
+            if f <= 0.0:
+                continue
+            df = cwds * (1.0 + hyst * rate) + (cwds * delta * hyst + cdmp) * drate
+            force_out[w, i] = f
+            phi_out[lc] -= f
+            jac_out[lc, lc] -= df
+            for k in range(4):
+                lk = sec_loc[w, i, k + 1]
+                nk = sec_n[w, i, k]
+                phi_out[lk] += f * nk
+                jac_out[lc, lk] += df * nk
+                jac_out[lk, lc] += df * nk
+                for q in range(4):
+                    jac_out[lk, sec_loc[w, i, q + 1]] -= df * nk * sec_n[w, i, q]
+    for g in range(gap_r.size):
+        if gap_r[g] < 0:
+            continue
+        lr, ls = loc_of[gap_r[g]], loc_of[gap_s[g]]
+        stretch = y[lr] - y[ls]
+        if static:
+            rate, drate = 0.0, 0.0
+        else:
+            rate = c1 * (stretch - gap_dn[g]) - gap_vn[g]
+            drate = c1
+        linear = pad_k * stretch + pad_c * rate
+        real = pad_k * (stretch - gap_size[g]) + pad_c * rate
+        if stretch <= gap_size[g] or real <= 0.0:
+            real = 0.0
+            dcorr = pad_k + pad_c * drate
+        else:
+            dcorr = 0.0
+        corr = linear - real
+        phi_out[lr] += corr
+        phi_out[ls] -= corr
+        jac_out[lr, lr] += dcorr
+        jac_out[ls, ls] += dcorr
+        jac_out[lr, ls] -= dcorr
+        jac_out[ls, lr] -= dcorr
+
+
+@njit(cache=True)
+def dense_solve(a, b, m):
+    """Solve a[:m,:m] x = b[:m] in place by Gaussian elimination with partial pivoting."""
+    for k in range(m):
+        p = k
+        best = abs(a[k, k])
+        for i in range(k + 1, m):
+            if abs(a[i, k]) > best:
+                best, p = abs(a[i, k]), i
+        if p != k:
+            for j in range(m):
+                a[k, j], a[p, j] = a[p, j], a[k, j]
+            b[k], b[p] = b[p], b[k]
+        piv = a[k, k]
+        for i in range(k + 1, m):
+            f = a[i, k] / piv
+            if f != 0.0:
+                for j in range(k, m):
+                    a[i, j] -= f * a[k, j]
+                b[i] -= f * b[k]
+    for k in range(m - 1, -1, -1):
+        acc = b[k]
+        for j in range(k + 1, m):
+            acc -= a[k, j] * b[j]
+        b[k] = acc / a[k, k]
+
+
+@njit(cache=True)
+def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, delta_prev, cand,
+                 wheel_par, dt, static, gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn,
+                 loc_of, y, phi, jac, delta_out, force_out, resid, jmat):
+    """Solve y = ystar + scale G phi(y). Returns the iteration count, or -1 if not converged."""
+    for j in range(m):
+        y[j] = ystar[j]
+    for it in range(1, max_iter + 1):
+        local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand, wheel_par, dt, static,
+                     gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn, loc_of,
+                     phi, jac, delta_out, force_out)
+        for i in range(m):
+            acc = y[i] - ystar[i]
+            for j in range(m):
+                acc -= scale * G[i, j] * phi[j]
+            resid[i] = -acc
+            for j in range(m):
+                s = 0.0
+                for k in range(m):
+                    s += G[i, k] * jac[k, j]
+                jmat[i, j] = (1.0 if i == j else 0.0) - scale * s
+        dense_solve(jmat, resid, m)
+        step = 0.0
+        for i in range(m):
+            y[i] += resid[i]
+            step = max(step, abs(resid[i]))
+        if step < tol:
+            local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand, wheel_par, dt, static,
+                         gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn, loc_of,
+                         phi, jac, delta_out, force_out)
+            return it
+    return -1
+
+
+@njit(cache=True)
+def run_steps(n_steps, step0, coef, tol, max_iter,
+              m_ptr, m_idx, m_val, c_ptr, c_idx, c_val, k_ptr, k_idx, k_val,
+              lptr, lidx, lval, uptr, uidx, uval, udiag, perm_r, perm_c,
+              cols, col_slot, load,
+              u, v, a, fnl,
+              h, phi_shear, rail_w, rail_t, sleeper_dofs,
+              wheel_x, wheel_theta, wheel_omega, speed, radii, tables, contact_dof, wheel_par,
+              spin_par, sections, delta_prev, window_origin, x_shift,
+              surf, surf_origin, surf_dx,
+              gap_r, gap_s, gap_size, pad_k, pad_c,
+              obs_dofs, out_every,
+              out_t, out_wheel, out_vehicle, out_obs, out_iter, stats_w, stats_g, chain_dofs):
+    """Advance up to n_steps, stopping early once the leading wheel reaches x_shift.
+
+    Returns (steps done, samples written, status)."""
+    n = u.size
+    n_w, n_sec = delta_prev.shape
+    c0, c1, c2, c3, c4, c5, gamma, alpha, dt = (coef[0], coef[1], coef[2], coef[3], coef[4],
+                                                coef[5], coef[6], coef[7], coef[8])
+    scale = 1.0 + alpha
+    b = np.empty(n)
+    p = np.empty(n)
+    q = np.empty(n)
+    s = np.empty(n)
+    ustar = np.empty(n)
+    work = np.empty(n)
+    loc_of = np.full(n, -1, dtype=np.int64)
+    loc_dofs = np.empty(MAX_LOCAL, dtype=np.int64)
+    sec_elem = np.empty((n_w, n_sec), dtype=np.int64)
+    sec_n = np.empty((n_w, n_sec, 4))
+    sec_base = np.empty((n_w, n_sec))
+    sec_tread = np.empty((n_w, n_sec))
+    sec_loc = np.empty((n_w, n_sec, 5), dtype=np.int64)
+    cand = np.zeros((n_w, n_sec), dtype=np.bool_)
+    G = np.empty((MAX_LOCAL, MAX_LOCAL))
+    ystar = np.empty(MAX_LOCAL)
+    y = np.empty(MAX_LOCAL)
+    phi = np.empty(MAX_LOCAL)
+    jac = np.empty((MAX_LOCAL, MAX_LOCAL))
+    jmat = np.empty((MAX_LOCAL, MAX_LOCAL))
+    resid = np.empty(MAX_LOCAL)
+    delta_now = np.empty((n_w, n_sec))
+    force_now = np.empty((n_w, n_sec))
+    gap_dn = np.empty(gap_r.size)
+    gap_vn = np.empty(gap_r.size)
+    prev_dofs = np.empty(MAX_LOCAL, dtype=np.int64)
+    n_prev = 0
+    n_out = 0
+    iter_max_since_out = 0
+    lead = 0
+    for w in range(n_w):
+        if wheel_x[w] > wheel_x[lead]:
+            lead = w
+    for step in range(n_steps):
+        if wheel_x[lead] >= x_shift:
+            return step, n_out, STATUS_OK
+        gstep = step0 + step + 1
+        t_new = gstep * dt
+        # Free response u* = K_eff^-1 b_n.
+        for i in range(n):
+            p[i] = c0 * u[i] + c2 * v[i] + c3 * a[i]
+            q[i] = scale * (c1 * u[i] + c4 * v[i] + c5 * a[i]) + alpha * v[i]
+            s[i] = alpha * u[i]
+            b[i] = load[i] - alpha * fnl[i]
+        csr_matvec_add(m_ptr, m_idx, m_val, p, b, 1.0)
+        csr_matvec_add(c_ptr, c_idx, c_val, q, b, 1.0)
+        if alpha != 0.0:
+            csr_matvec_add(k_ptr, k_idx, k_val, s, b, 1.0)
+        lu_solve(lptr, lidx, lval, uptr, uidx, uval, udiag, perm_r, perm_c, b, work, ustar)
+        # Kinematics of the wheels at t_{n+1}.
+        for w in range(n_w):
+            wheel_x[w] += speed[w] * dt
+            wheel_theta[w] += wheel_omega[w] * dt
+        m = prepare_local(wheel_x, wheel_theta, window_origin, sections, tables, radii, contact_dof,
+                          h, phi_shear, rail_w, rail_t, surf, surf_origin, surf_dx,
+                          gap_r, gap_s, loc_of, loc_dofs, sec_elem, sec_n, sec_base, sec_tread, sec_loc)
+        for i in range(m):
+            di = loc_dofs[i]
+            ystar[i] = ustar[di]
+            for j in range(m):
+                G[i, j] = cols[col_slot[loc_dofs[j]], di]
+        # Candidate sections: those within 1 mm of contact in the free response.
+        for w in range(n_w):
+            for i in range(n_sec):
+                if sec_loc[w, i, 0] < 0:
+                    cand[w, i] = False
+                    continue
+                d = ystar[sec_loc[w, i, 0]] + sec_base[w, i]
+                for k in range(4):
+                    d -= sec_n[w, i, k] * ystar[sec_loc[w, i, k + 1]]
+                cand[w, i] = d > -1e-3
+                if not cand[w, i]:
+                    delta_now[w, i] = d
+        for g in range(gap_r.size):
+            if gap_r[g] >= 0:
+                gap_dn[g] = u[gap_r[g]] - u[gap_s[g]]
+                gap_vn[g] = c4 * (v[gap_r[g]] - v[gap_s[g]]) + c5 * (a[gap_r[g]] - a[gap_s[g]])
+        iters = newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, delta_prev,
+                             cand, wheel_par, dt, False, gap_r, gap_s, gap_size, pad_k, pad_c, c1,
+                             gap_dn, gap_vn, loc_of, y, phi, jac, delta_now, force_now, resid, jmat)
+        if iters < 0:
+            clear_local(m, loc_of, loc_dofs)
+            return step, n_out, STATUS_NEWTON_FAILED
+        iter_max_since_out = max(iter_max_since_out, iters)
+        stats_g[G_NEWTON_TOTAL] += iters
+        stats_g[G_NEWTON_MAX] = max(stats_g[G_NEWTON_MAX], iters)
+        # Full state at t_{n+1}.
+        for i in range(n):
+            work[i] = u[i]
+            u[i] = ustar[i]
+        for j in range(m):
+            if phi[j] != 0.0:
+                col = cols[col_slot[loc_dofs[j]]]
+                f = scale * phi[j]
+                for i in range(n):
+                    u[i] += f * col[i]
+        for i in range(n):
+            a_new = c0 * (u[i] - work[i]) - c2 * v[i] - c3 * a[i]
+            v[i] = v[i] + dt * ((1.0 - gamma) * a[i] + gamma * a_new)
+            a[i] = a_new
+        for j in range(n_prev):
+            fnl[prev_dofs[j]] = 0.0
+        for j in range(m):
+            fnl[loc_dofs[j]] = phi[j]
+            prev_dofs[j] = loc_dofs[j]
+        n_prev = m
+        clear_local(m, loc_of, loc_dofs)
+        # Per-wheel results, wheel spin, statistics.
+        for w in range(n_w):
+            normal = 0.0
+            pen = -1.0
+            tread = 0.0
+            length = 0
+            for i in range(n_sec):
+                delta_prev[w, i] = delta_now[w, i]
+                f = force_now[w, i]
+                if f > 0.0:
+                    normal += f
+                    tread += f * sec_tread[w, i]
+                    length += 1
+                pen = max(pen, delta_now[w, i])
+            r_c = radii[w] - (tread / normal if normal > 0.0 else 0.0)
+            tangential = 0.0
+            if normal > 0.0:
+                mu, xi_sat, inertia = spin_par[w, 0], spin_par[w, 1], spin_par[w, 2]
+                xi = (speed[w] - wheel_omega[w] * r_c) / speed[w]
+                ft = -mu * normal * (2.0 / math.pi) * math.atan(xi / xi_sat)
+                dft_domega = mu * normal * (2.0 / math.pi) / (1.0 + (xi / xi_sat) ** 2) / xi_sat * r_c / speed[w]
+                domega = -dt * r_c * ft / inertia / (1.0 + dt * r_c * dft_domega / inertia)
+                wheel_omega[w] += domega
+                xi = (speed[w] - wheel_omega[w] * r_c) / speed[w]
+                tangential = -mu * normal * (2.0 / math.pi) * math.atan(xi / xi_sat)
+            rail_def = rail_field_at(wheel_x[w], h, phi_shear, rail_w, rail_t, u)
+            if normal > stats_w[w, S_PEAK_F]:
+                stats_w[w, S_PEAK_F] = normal
+                stats_w[w, S_PEAK_F_T] = t_new
+            stats_w[w, S_SUM_F] += normal
+            stats_w[w, S_PEAK_W] = max(stats_w[w, S_PEAK_W], rail_def)
+            if normal <= 0.0:
+                if stats_w[w, S_LOSS_START] < 0.0:
+                    stats_w[w, S_LOSS_START] = t_new - dt
+            elif stats_w[w, S_LOSS_START] >= 0.0:
+                dur = t_new - dt - stats_w[w, S_LOSS_START]
+                stats_w[w, S_LOSS_LONGEST] = max(stats_w[w, S_LOSS_LONGEST], dur)
+                stats_w[w, S_LOSS_TOTAL] += dur
+                stats_w[w, S_LOSS_START] = -1.0
+            if gstep % out_every == 0:
+                ow = out_wheel[n_out, w]
+                ow[W_NORMAL] = normal
+                ow[W_TANGENTIAL] = tangential
+                ow[W_PENETRATION] = pen
+                ow[W_RAIL_W] = rail_def
+                ow[W_RAIL_V] = rail_field_at(wheel_x[w], h, phi_shear, rail_w, rail_t, v)
+                ow[W_RAIL_A] = rail_field_at(wheel_x[w], h, phi_shear, rail_w, rail_t, a)
+                ow[W_X] = window_origin + wheel_x[w]
+                ow[W_THETA] = wheel_theta[w]
+                ow[W_OMEGA] = wheel_omega[w]
+                ow[W_CONTACT_LENGTH] = length * (sections[1] - sections[0]) if n_sec > 1 else 0.0
+                for c in range(chain_dofs.shape[1]):
+                    d = chain_dofs[w, c]
+                    if d >= 0:
+                        out_vehicle[n_out, w, c, 0] = u[d]
+                        out_vehicle[n_out, w, c, 1] = v[d]
+                        out_vehicle[n_out, w, c, 2] = a[d]
+        peak_a = 0.0
+        for j in range(sleeper_dofs.size):
+            peak_a = max(peak_a, abs(a[sleeper_dofs[j]]))
+        if peak_a > stats_g[G_PEAK_SLEEPER_A]:
+            stats_g[G_PEAK_SLEEPER_A] = peak_a
+            stats_g[G_PEAK_SLEEPER_A_T] = t_new
+        if gstep % out_every == 0:
+            out_t[n_out] = t_new
+            out_iter[n_out] = iter_max_since_out
+            iter_max_since_out = 0
+            for o in range(obs_dofs.shape[0]):
+                for layer in range(4):
+                    d = obs_dofs[o, layer]
+                    out_obs[n_out, o, layer, 0] = u[d] if d >= 0 else 0.0
+                    out_obs[n_out, o, layer, 1] = a[d] if d >= 0 else 0.0
+            n_out += 1
+    return n_steps, n_out, STATUS_OK

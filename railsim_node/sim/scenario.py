@@ -1,0 +1,72 @@
+"""Scenario files: YAML in, validated `Scenario` out; `--set KEY=VALUE` overrides."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterable
+
+import yaml
+
+from .params import ParameterError, Scenario, from_dict, to_dict
+
+CONFIG_DIR = Path(__file__).resolve().parents[2] / "msgs_config"
+DEFAULT_SCENARIO_FILE = CONFIG_DIR / "scenarios" / "paper_2014.yaml"
+
+
+def _read_yaml(path: Path) -> dict:
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise ParameterError(f"scenario: cannot read {path}: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"scenario: {path} is not valid YAML: {exc}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise ParameterError(f"scenario: {path} must hold a mapping at its top level")
+    return data
+
+
+def parse_override(text: str) -> tuple[list[str], object]:
+    """``a.b.c=VALUE`` -> (['a', 'b', 'c'], VALUE parsed as YAML)."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key.strip():
+        raise ParameterError(f"--set: {text!r} is not of the form KEY=VALUE")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else None
+    except yaml.YAMLError:
+        raise ParameterError(f"--set {key}: {raw!r} is not a valid YAML value") from None
+    return key.strip().split("."), value
+
+
+def apply_overrides(data: dict, overrides: Iterable[str]) -> dict:
+    """Set nested keys of plain scenario data; unknown keys surface when the scenario is built."""
+    data = to_dict(from_dict(Scenario, data))  # complete the tree so every key exists
+    for text in overrides:
+        path, value = parse_override(text)
+        node = data
+        for i, part in enumerate(path[:-1]):
+            child = node.get(part) if isinstance(node, dict) else None
+            if not isinstance(child, dict):
+                raise ParameterError(f"{'.'.join(path[:i + 1])}: unknown key")
+            node = child
+        if path[-1] not in node:
+            raise ParameterError(f"{'.'.join(path)}: unknown key")
+        node[path[-1]] = value
+    return data
+
+
+def scenario_from_data(data: dict, overrides: Iterable[str] = ()) -> Scenario:
+    return from_dict(Scenario, apply_overrides(data, overrides))
+
+
+def load_scenario(path: str | Path | None = None, overrides: Iterable[str] = ()) -> Scenario:
+    """Load a scenario file (the paper's case by default) and apply ``KEY=VALUE`` overrides."""
+    data = _read_yaml(Path(path) if path else DEFAULT_SCENARIO_FILE)
+    return scenario_from_data(data, overrides)
+
+
+def scenario_to_yaml(scenario: Scenario) -> str:
+    return yaml.safe_dump(to_dict(scenario), sort_keys=False)

@@ -1,0 +1,534 @@
+"""`Simulation`: the wheel-track model stepped in blocks, deterministic, at flat memory.
+
+    sim = Simulation(load_scenario())
+    block = sim.step(1000)             # or sim.advance_to(0.1), sim.run()
+    block.contact_normal_force_n       # (samples, wheels)
+    sim.track_state()                  # the whole deformed rail, sleepers and soil (3D view)
+    sim.summary()                      # peak force, contact loss, real-time factor, ...
+
+The static model (matrices, factorisation, precomputed columns) is built once; the mutable state
+lives in `SimState`. `simulation.py` is the only place that knows how the numba kernel is called.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from . import integrator as ker
+from .contact import hertz_constant, hysteresis_factor, section_damping_coefficient, winkler_coefficient
+from .irregularity import RailShape, SurfaceTable
+from .params import ParameterError, Scenario
+from .track import LinearSystem, build_system, shift_map
+from .vehicle import chain_links, static_wheel_load_n
+from .wheel import WheelProfile, initial_rotation_rad, flat_depth_m
+
+CHAIN_MAX = 4
+CONTACT_ZONE_MARGIN_M = 0.02
+
+
+class SimulationError(RuntimeError):
+    """The solver failed (Newton did not converge); the state is left at the last good step."""
+
+
+@dataclass
+class SampleBlock:
+    """Samples at the output rate; arrays are (samples, ...)."""
+
+    time_s: np.ndarray
+    contact_normal_force_n: np.ndarray  # (k, wheels)
+    contact_tangential_force_n: np.ndarray
+    penetration_m: np.ndarray  # largest section penetration (negative: gap)
+    contact_length_m: np.ndarray
+    rail_deflection_m: np.ndarray  # under the wheel centre, down positive
+    rail_velocity_m_s: np.ndarray
+    rail_acceleration_m_s2: np.ndarray
+    wheel_position_m: np.ndarray  # world x
+    wheel_angle_rad: np.ndarray
+    wheel_spin_rad_s: np.ndarray
+    vehicle_displacement_m: np.ndarray  # (k, wheels, 4): car body, bogie, wheelset, contact mass
+    vehicle_velocity_m_s: np.ndarray
+    vehicle_acceleration_m_s2: np.ndarray
+    sleeper_displacement_m: np.ndarray  # (k, observed sleepers)
+    sleeper_acceleration_m_s2: np.ndarray
+    soil_displacement_m: np.ndarray  # (k, observed sleepers, 3 layers)
+    soil_acceleration_m_s2: np.ndarray
+    newton_iterations: np.ndarray  # (k,) most iterations of any step since the previous sample
+
+    def __len__(self) -> int:
+        return int(self.time_s.size)
+
+    @classmethod
+    def concatenate(cls, blocks: list["SampleBlock"]) -> "SampleBlock":
+        return cls(**{f.name: np.concatenate([getattr(b, f.name) for b in blocks]) for f in fields(cls)})
+
+
+@dataclass
+class TrackState:
+    """Snapshot of the whole window for drawing: world positions and displacements (down +)."""
+
+    time_s: float
+    rail_x_m: np.ndarray
+    rail_deflection_m: np.ndarray
+    sleeper_x_m: np.ndarray
+    sleeper_index: np.ndarray  # world sleeper numbers
+    sleeper_displacement_m: np.ndarray
+    soil_displacement_m: np.ndarray  # (sleepers, 3)
+    wheel_x_m: np.ndarray
+    wheel_angle_rad: np.ndarray
+    vehicle_displacement_m: np.ndarray  # (wheels, 4)
+    contact_normal_force_n: np.ndarray
+
+
+@dataclass
+class SimState:
+    """Everything that changes while stepping."""
+
+    u: np.ndarray
+    v: np.ndarray
+    a: np.ndarray
+    fnl: np.ndarray
+    wheel_x: np.ndarray  # window coordinates
+    wheel_theta: np.ndarray
+    wheel_omega: np.ndarray
+    delta_prev: np.ndarray  # (wheels, sections)
+    window_origin_m: float
+    steps: int = 0
+    stats_w: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    stats_g: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    last_normal_n: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+
+def _split_lu(lu):
+    """SuperLU factors as CSC arrays with the diagonals taken out, for the kernel."""
+    lower = lu.L.tocsc()
+    upper = lu.U.tocsc()
+    udiag = upper.diagonal().copy()
+    lower = sp.csc_matrix(sp.tril(lower, k=-1))
+    upper = sp.csc_matrix(sp.triu(upper, k=1))
+    for m in (lower, upper):
+        m.sort_indices()
+    return (lower.indptr.astype(np.int64), lower.indices.astype(np.int64), lower.data,
+            upper.indptr.astype(np.int64), upper.indices.astype(np.int64), upper.data, udiag,
+            lu.perm_r.astype(np.int64), lu.perm_c.astype(np.int64))
+
+
+def _csr(m: sp.csr_matrix):
+    return m.indptr.astype(np.int64), m.indices.astype(np.int64), m.data.astype(float)
+
+
+class Simulation:
+    """The wheel-track model of one scenario. Build once, then step."""
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        sc = scenario
+        self.vehicles = [sc.vehicle]  # one wheel per chain; trains extend this list
+        self.wheels = [sc.wheel]
+        self.n_wheels = len(self.vehicles)
+        self.system: LinearSystem = build_system(sc.rail, sc.track, self.vehicles, sc.gravity_m_s2)
+        self.dt_s = sc.solver.dt_s
+        self.out_every = max(1, int(round(1.0 / (sc.output.rate_hz * self.dt_s))))
+        self.output_rate_hz = 1.0 / (self.out_every * self.dt_s)
+        self._coef = ker.hht_coefficients(self.dt_s, sc.solver.hht_alpha)
+        self._shift_src = shift_map(self.system.dofs, sc.track.elements_per_bay)
+        self.static_wheel_load_n = np.array([static_wheel_load_n(v, sc.gravity_m_s2) for v in self.vehicles])
+        self._setup_wheels()
+        self._setup_window()
+        self._factorise()
+        self._surface = SurfaceTable(RailShape(sc.track.irregularities + sc.rail.initial_shape))
+        self._cover_surface()
+        self._load = self.system.gravity_n.copy()
+        self._initial_shape = RailShape(sc.rail.initial_shape)
+        self._update_shape_load()
+        self._observed = self._observed_sleepers()
+        self.state = self._static_state()
+        self.static_rail_deflection_m = self._rail_deflection_now()
+        self._initial_state = self._copy_state(self.state)
+        self.wall_time_s = 0.0
+
+    # --- set-up ---------------------------------------------------------------------------
+
+    def _setup_wheels(self) -> None:
+        sc = self.scenario
+        self.profiles = [WheelProfile.from_params(w) for w in self.wheels]
+        self._tables = np.stack([p.table_m for p in self.profiles])
+        self._radii = np.array([w.radius_m for w in self.wheels])
+        self._speed = np.array([v.speed_m_s for v in self.vehicles])
+        reach = max([f.length_m / 2 for w in self.wheels for f in w.flats] + [0.0])
+        half_zone = reach + CONTACT_ZONE_MARGIN_M
+        ds = sc.contact.section_length_m
+        n_half = int(math.ceil(half_zone / ds))
+        self.sections_m = (np.arange(-n_half, n_half) + 0.5) * ds
+        self._wheel_par = np.array([[winkler_coefficient(w, sc.rail) * ds, hysteresis_factor(sc.contact),
+                                     section_damping_coefficient(sc.contact, load, w, sc.rail)]
+                                    for w, load in zip(self.wheels, self.static_wheel_load_n)])
+        self._spin_par = np.array([[sc.contact.friction_coefficient, sc.contact.creep_saturation,
+                                    v.wheel_spin_inertia_kg_m2] for v in self.vehicles])
+        depth = [flat_depth_m(w.radius_m, f) for w in self.wheels for f in w.flats]
+        self.max_flat_depth_m = max(depth + [0.0])
+
+    def _setup_window(self) -> None:
+        sc, sys_ = self.scenario, self.system
+        bay = sys_.bay_m
+        n_sl = sc.track.window_sleepers
+        self._x_lo = (n_sl // 2) * bay
+        x0 = sc.vehicle.start_position_m
+        self._origin0 = math.floor(x0 / bay) * bay - self._x_lo
+        self._wheel_x0 = np.array([x0 - self._origin0])
+        ahead = sys_.rail_length_m - (self._x_lo + bay)
+        if ahead < self.sections_m[-1] + 2 * bay or self._x_lo < -self.sections_m[0] + 2 * bay:
+            raise ParameterError(f"track.window_sleepers: {n_sl} is too short for the contact zone; "
+                                 f"allowed range [8, 2000] with at least 4 bays beyond the contact zone")
+
+    def _factorise(self) -> None:
+        sys_, c = self.system, self._coef
+        scale = 1.0 + self.scenario.solver.hht_alpha
+        k_eff = (c[0] * sys_.mass + scale * c[1] * sys_.damping + scale * sys_.stiffness).tocsc()
+        lu = spla.splu(k_eff, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                       options={"SymmetricMode": True})
+        self._lu = lu
+        self._lu_arrays = _split_lu(lu)
+        # Columns of K_eff^-1 for every DOF a nonlinear force can act on.
+        dofs = self.system.dofs
+        h = sys_.element_m
+        lo = self._x_lo + self.sections_m[0] - 2 * h
+        hi = self._x_lo + sys_.bay_m + self.sections_m[-1] + 2 * h
+        nodes = np.arange(max(0, int(lo / h)), min(len(dofs.rail_w), int(hi / h) + 2))
+        need = [dofs.contact, dofs.rail_w[nodes], dofs.rail_theta[nodes]]
+        if self.scenario.track.gap_sleepers:
+            need += [dofs.rail_w[:: self.scenario.track.elements_per_bay], dofs.sleeper]
+        need = np.unique(np.concatenate(need))
+        rhs = np.zeros((sys_.n_dofs, need.size))
+        rhs[need, np.arange(need.size)] = 1.0
+        self._cols = np.ascontiguousarray(lu.solve(rhs).T)
+        self._col_slot = np.full(sys_.n_dofs, -1, dtype=np.int64)
+        self._col_slot[need] = np.arange(need.size)
+        self.lu_nnz = int(lu.L.nnz + lu.U.nnz)
+
+    def _observed_sleepers(self) -> np.ndarray:
+        sc = self.scenario
+        if sc.output.observed_sleepers:
+            return np.array(sc.output.observed_sleepers, dtype=np.int64)
+        x_hit = sc.vehicle.start_position_m + sc.vehicle.speed_m_s * sc.wheel.first_flat_contact_time_s
+        return np.array([int(round(x_hit / self.system.bay_m))], dtype=np.int64)
+
+    @property
+    def observed_sleepers(self) -> np.ndarray:
+        """World numbers of the sleepers whose motion the sample blocks carry."""
+        return self._observed.copy()
+
+    def _window_sleeper0(self, origin: float) -> int:
+        return int(round(origin / self.system.bay_m))
+
+    def _obs_dofs(self, origin: float) -> np.ndarray:
+        dofs = self.system.dofs
+        first = self._window_sleeper0(origin)
+        out = np.full((self._observed.size, 4), -1, dtype=np.int64)
+        for i, world in enumerate(self._observed):
+            k = world - first
+            if 0 <= k < len(dofs.sleeper):
+                out[i] = [dofs.sleeper[k], *dofs.soil[k]]
+        return out
+
+    def _gap_arrays(self, origin: float):
+        dofs = self.system.dofs
+        first = self._window_sleeper0(origin)
+        gaps = self.scenario.track.gap_sleepers
+        r = np.full(len(gaps), -1, dtype=np.int64)
+        s = np.full(len(gaps), -1, dtype=np.int64)
+        g = np.array([gs.gap_m for gs in gaps], dtype=float)
+        for i, gs in enumerate(gaps):
+            k = gs.sleeper - first
+            if 0 <= k < len(dofs.sleeper):
+                r[i] = dofs.rail_w[k * self.scenario.track.elements_per_bay]
+                s[i] = dofs.sleeper[k]
+        return r, s, g
+
+    def _cover_surface(self, origin: float | None = None, wheel_x: np.ndarray | None = None) -> None:
+        origin = self._origin0 if origin is None else origin
+        wheel_x = self._wheel_x0 if wheel_x is None else wheel_x
+        lo = origin + wheel_x.min() + self.sections_m[0] - 0.01
+        hi = origin + wheel_x.max() + self.system.bay_m + self.sections_m[-1] + 0.01
+        self._surface.cover(lo, hi)
+
+    def _update_shape_load(self, origin: float | None = None) -> None:
+        """Load -K_G w0 of the initial rail shape w0 under the axial force (nothing without either)."""
+        sc = self.scenario
+        self._load[:] = self.system.gravity_n
+        if not sc.rail.initial_shape or sc.rail.axial_force_n == 0.0:
+            return
+        origin = self._origin0 if origin is None else origin
+        dofs, h = self.system.dofs, self.system.element_m
+        x = origin + h * np.arange(len(dofs.rail_w))
+        eps = 1e-5
+        w0 = np.zeros(self.system.n_dofs)
+        w0[dofs.rail_w] = -self._initial_shape.height_m(x)
+        w0[dofs.rail_theta] = -(self._initial_shape.height_m(x + eps) - self._initial_shape.height_m(x - eps)) / (2 * eps)
+        self._load -= self.system.geometric @ w0
+
+    # --- static equilibrium -----------------------------------------------------------------
+
+    def _local_geometry(self, wheel_x, wheel_theta, origin):
+        n_w, n_sec = self.n_wheels, self.sections_m.size
+        arr = dict(loc_of=np.full(self.system.n_dofs, -1, dtype=np.int64),
+                   loc_dofs=np.empty(ker.MAX_LOCAL, dtype=np.int64),
+                   sec_elem=np.empty((n_w, n_sec), dtype=np.int64), sec_n=np.empty((n_w, n_sec, 4)),
+                   sec_base=np.empty((n_w, n_sec)), sec_tread=np.empty((n_w, n_sec)),
+                   sec_loc=np.empty((n_w, n_sec, 5), dtype=np.int64))
+        gap_r, gap_s, _ = self._gap_arrays(origin)
+        dofs, sys_ = self.system.dofs, self.system
+        m = ker.prepare_local(wheel_x, wheel_theta, origin, self.sections_m, self._tables, self._radii,
+                              dofs.contact, sys_.element_m, sys_.element.shear_parameter,
+                              dofs.rail_w, dofs.rail_theta, self._surface.values_m, self._surface.origin_m,
+                              self._surface.spacing_m, gap_r, gap_s, arr["loc_of"], arr["loc_dofs"],
+                              arr["sec_elem"], arr["sec_n"], arr["sec_base"], arr["sec_tread"], arr["sec_loc"])
+        return m, arr
+
+    def _static_forces(self, u, m, arr, origin):
+        n_w, n_sec = self.n_wheels, self.sections_m.size
+        gap_r, gap_s, gap_g = self._gap_arrays(origin)
+        phi = np.zeros(ker.MAX_LOCAL)
+        jac = np.zeros((ker.MAX_LOCAL, ker.MAX_LOCAL))
+        delta = np.empty((n_w, n_sec))
+        force = np.empty((n_w, n_sec))
+        y = u[arr["loc_dofs"][:m]].copy()
+        y = np.concatenate([y, np.zeros(ker.MAX_LOCAL - m)])
+        zeros = np.zeros(gap_r.size)
+        pad = self.scenario.track.pad
+        ker.local_forces(y, m, arr["sec_n"], arr["sec_base"], arr["sec_loc"], np.zeros((n_w, n_sec)),
+                         np.ones((n_w, n_sec), dtype=np.bool_), self._wheel_par, 1.0, True,
+                         gap_r, gap_s, gap_g, pad.stiffness_n_m, pad.damping_n_s_m, 0.0, zeros, zeros,
+                         arr["loc_of"], phi, jac, delta, force)
+        return phi[:m], jac[:m, :m], delta, force
+
+    def _static_state(self) -> SimState:
+        """Static equilibrium of vehicle and track at t = 0 (Newton on the full sparse system)."""
+        sc, sys_ = self.scenario, self.system
+        theta0 = np.array([initial_rotation_rad(w, v.speed_m_s) for w, v in zip(self.wheels, self.vehicles)])
+        origin = self._origin0
+        m, arr = self._local_geometry(self._wheel_x0, theta0, origin)
+        loc = arr["loc_dofs"][:m]
+        u = self._static_guess(arr, origin)
+        k = sys_.stiffness.tocsc()
+        for _ in range(60):
+            phi, jac, delta, force = self._static_forces(u, m, arr, origin)
+            fnl = np.zeros(sys_.n_dofs)
+            fnl[loc] = phi
+            resid = k @ u - self._load - fnl
+            j = k - sp.csc_matrix((jac.ravel(), (np.repeat(loc, m), np.tile(loc, m))), shape=k.shape)
+            du = spla.spsolve(j.tocsc(), -resid)
+            u += du
+            if np.abs(du).max() < 1e-13:
+                break
+        else:
+            raise SimulationError("static equilibrium: Newton did not converge in 60 iterations")
+        phi, jac, delta, force = self._static_forces(u, m, arr, origin)
+        fnl = np.zeros(sys_.n_dofs)
+        fnl[loc] = phi
+        st = SimState(u=u, v=np.zeros_like(u), a=np.zeros_like(u), fnl=fnl, wheel_x=self._wheel_x0.copy(),
+                      wheel_theta=theta0, wheel_omega=self._speed / self._radii,
+                      delta_prev=delta.copy(), window_origin_m=origin)
+        st.stats_w = np.zeros((self.n_wheels, ker.S_WHEEL_FIELDS))
+        st.stats_w[:, ker.S_LOSS_START] = -1.0
+        st.stats_g = np.zeros(ker.G_FIELDS)
+        st.last_normal_n = force.sum(axis=1)
+        return st
+
+    def _static_guess(self, arr, origin) -> np.ndarray:
+        """Track under point loads, vehicle chains hung above with their springs compressed."""
+        sys_, dofs = self.system, self.system.dofs
+        track = np.arange(dofs.n_track)
+        f = np.zeros(sys_.n_dofs)
+        h = sys_.element_m
+        for w, x in enumerate(self._wheel_x0):
+            e = int(x // h)
+            n = np.empty(4)
+            ker.shape4(x / h - e, h, sys_.element.shear_parameter, n)
+            f[[dofs.rail_w[e], dofs.rail_theta[e], dofs.rail_w[e + 1], dofs.rail_theta[e + 1]]] += \
+                n * self.static_wheel_load_n[w]
+        u = np.zeros(sys_.n_dofs)
+        kt = sys_.stiffness[track][:, track].tocsc()
+        u[track] = spla.spsolve(kt, f[track])
+        for w, (vehicle, chain) in enumerate(zip(self.vehicles, dofs.vehicle)):
+            x = self._wheel_x0[w]
+            rail = ker.rail_field_at(x, h, sys_.element.shear_parameter, dofs.rail_w, dofs.rail_theta, u)
+            z = rail + (self.static_wheel_load_n[w] / hertz_constant(self.wheels[w], self.scenario.rail)) ** (2 / 3)
+            u[chain[-1]] = z
+            links = chain_links(vehicle)
+            masses = vehicle.masses_kg
+            for i in range(len(chain) - 2, -1, -1):
+                z = z + sum(masses[: i + 1]) * self.scenario.gravity_m_s2 / links[i][0]
+                u[chain[i]] = z
+        return u
+
+    # --- stepping --------------------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        return self.state.steps * self.dt_s
+
+    @property
+    def steps(self) -> int:
+        return self.state.steps
+
+    def _shift(self) -> None:
+        st, src = self.state, self._shift_src
+        keep = src >= 0
+        for name in ("u", "v", "a", "fnl"):
+            arr = getattr(st, name)
+            new = np.zeros_like(arr)
+            new[keep] = arr[src[keep]]
+            setattr(st, name, new)
+        st.wheel_x -= self.system.bay_m
+        st.window_origin_m += self.system.bay_m
+        self._update_shape_load(st.window_origin_m)
+
+    def step(self, n_steps: int) -> SampleBlock:
+        """Advance n_steps time steps; return the samples at the output rate they contain."""
+        if not isinstance(n_steps, (int, np.integer)) or n_steps < 0:
+            raise ValueError(f"n_steps: {n_steps!r} must be a whole number >= 0")
+        started = time.perf_counter()
+        st, sys_ = self.state, self.system
+        n_samples = (st.steps + n_steps) // self.out_every - st.steps // self.out_every
+        out = self._alloc_out(n_samples)
+        done, written = 0, 0
+        m_arr, c_arr, k_arr = _csr(sys_.mass), _csr(sys_.damping), _csr(sys_.stiffness)
+        pad = self.scenario.track.pad
+        chain = np.full((self.n_wheels, CHAIN_MAX), -1, dtype=np.int64)
+        for w, dofs in enumerate(sys_.dofs.vehicle):
+            chain[w, CHAIN_MAX - len(dofs):] = dofs  # contact mass always last
+        while done < n_steps:
+            if st.wheel_x.max() >= self._x_lo + sys_.bay_m:
+                self._shift()
+            self._cover_surface(st.window_origin_m, st.wheel_x)
+            gap_r, gap_s, gap_g = self._gap_arrays(st.window_origin_m)
+            views = [a[written:] for a in out]
+            k, n_out, status = ker.run_steps(
+                n_steps - done, st.steps, self._coef, self.scenario.solver.newton_tol_m,
+                self.scenario.solver.newton_max_iter, *m_arr, *c_arr, *k_arr, *self._lu_arrays,
+                self._cols, self._col_slot, self._load, st.u, st.v, st.a, st.fnl,
+                sys_.element_m, sys_.element.shear_parameter, sys_.dofs.rail_w, sys_.dofs.rail_theta,
+                sys_.dofs.sleeper, st.wheel_x, st.wheel_theta, st.wheel_omega, self._speed, self._radii,
+                self._tables, sys_.dofs.contact, self._wheel_par, self._spin_par, self.sections_m,
+                st.delta_prev, st.window_origin_m, self._x_lo + sys_.bay_m, self._surface.values_m,
+                self._surface.origin_m, self._surface.spacing_m, gap_r, gap_s, gap_g,
+                pad.stiffness_n_m, pad.damping_n_s_m, self._obs_dofs(st.window_origin_m), self.out_every,
+                *views, st.stats_w, st.stats_g, chain)
+            st.steps += k
+            done += k
+            written += n_out
+            if status != ker.STATUS_OK:
+                self.wall_time_s += time.perf_counter() - started
+                raise SimulationError(
+                    f"Newton-Raphson did not converge within solver.newton_max_iter = "
+                    f"{self.scenario.solver.newton_max_iter} iterations at t = {self.time_s:.7f} s "
+                    f"(tolerance solver.newton_tol_m = {self.scenario.solver.newton_tol_m:g}); "
+                    f"try a smaller solver.dt_s")
+        self.wall_time_s += time.perf_counter() - started
+        return self._block(out, written)
+
+    def advance_to(self, t_s: float) -> SampleBlock:
+        """Step until the simulation time reaches t_s (to the nearest step)."""
+        target = int(round(t_s / self.dt_s))
+        return self.step(max(0, target - self.state.steps))
+
+    def run(self, progress=None, chunk_steps: int = 20000) -> SampleBlock:
+        """Run to solver.duration_s; progress(fraction) is called after every chunk."""
+        total = int(round(self.scenario.solver.duration_s / self.dt_s))
+        blocks = []
+        while self.state.steps < total:
+            blocks.append(self.step(min(chunk_steps, total - self.state.steps)))
+            if progress:
+                progress(self.state.steps / total)
+        return SampleBlock.concatenate(blocks) if blocks else self.step(0)
+
+    def reset(self) -> None:
+        """Back to t = 0 (the static equilibrium), as constructed."""
+        self.state = self._copy_state(self._initial_state)
+        self.wall_time_s = 0.0
+        self._update_shape_load(self.state.window_origin_m)
+
+    @staticmethod
+    def _copy_state(st: SimState) -> SimState:
+        return SimState(**{f.name: (getattr(st, f.name).copy() if isinstance(getattr(st, f.name), np.ndarray)
+                                    else getattr(st, f.name)) for f in fields(SimState)})
+
+    def _alloc_out(self, n: int):
+        nw, no = self.n_wheels, self._observed.size
+        return [np.zeros(n), np.zeros((n, nw, ker.W_FIELDS)), np.zeros((n, nw, CHAIN_MAX, 3)),
+                np.zeros((n, no, 4, 2)), np.zeros(n, dtype=np.int64)]
+
+    def _block(self, out, n: int) -> SampleBlock:
+        t, wh, veh, obs, it = (a[:n] for a in out)
+        return SampleBlock(
+            time_s=t, contact_normal_force_n=wh[:, :, ker.W_NORMAL], contact_tangential_force_n=wh[:, :, ker.W_TANGENTIAL],
+            penetration_m=wh[:, :, ker.W_PENETRATION], contact_length_m=wh[:, :, ker.W_CONTACT_LENGTH],
+            rail_deflection_m=wh[:, :, ker.W_RAIL_W], rail_velocity_m_s=wh[:, :, ker.W_RAIL_V],
+            rail_acceleration_m_s2=wh[:, :, ker.W_RAIL_A], wheel_position_m=wh[:, :, ker.W_X],
+            wheel_angle_rad=wh[:, :, ker.W_THETA], wheel_spin_rad_s=wh[:, :, ker.W_OMEGA],
+            vehicle_displacement_m=veh[..., 0], vehicle_velocity_m_s=veh[..., 1],
+            vehicle_acceleration_m_s2=veh[..., 2], sleeper_displacement_m=obs[:, :, 0, 0],
+            sleeper_acceleration_m_s2=obs[:, :, 0, 1], soil_displacement_m=obs[:, :, 1:, 0],
+            soil_acceleration_m_s2=obs[:, :, 1:, 1], newton_iterations=it)
+
+    # --- inspection ------------------------------------------------------------------------
+
+    def _rail_deflection_now(self) -> np.ndarray:
+        sys_, st = self.system, self.state
+        return np.array([ker.rail_field_at(x, sys_.element_m, sys_.element.shear_parameter,
+                                           sys_.dofs.rail_w, sys_.dofs.rail_theta, st.u) for x in st.wheel_x])
+
+    def track_state(self) -> TrackState:
+        st, dofs, sys_ = self.state, self.system.dofs, self.system
+        first = self._window_sleeper0(st.window_origin_m)
+        chain = np.zeros((self.n_wheels, CHAIN_MAX))
+        for w, c in enumerate(dofs.vehicle):
+            chain[w, CHAIN_MAX - len(c):] = st.u[c]
+        normal = np.array([-st.fnl[c] for c in dofs.contact])
+        return TrackState(
+            time_s=self.time_s, rail_x_m=st.window_origin_m + sys_.element_m * np.arange(len(dofs.rail_w)),
+            rail_deflection_m=st.u[dofs.rail_w].copy(),
+            sleeper_x_m=st.window_origin_m + sys_.bay_m * np.arange(len(dofs.sleeper)),
+            sleeper_index=first + np.arange(len(dofs.sleeper)),
+            sleeper_displacement_m=st.u[dofs.sleeper].copy(), soil_displacement_m=st.u[dofs.soil].copy(),
+            wheel_x_m=st.window_origin_m + st.wheel_x, wheel_angle_rad=st.wheel_theta.copy(),
+            vehicle_displacement_m=chain, contact_normal_force_n=normal)
+
+    def summary(self) -> dict:
+        """Figures of the run so far (full time resolution, not the output rate)."""
+        st = self.state
+        sw, sg = st.stats_w, st.stats_g
+        t = self.time_s
+        open_loss = np.where(sw[:, ker.S_LOSS_START] >= 0, t - sw[:, ker.S_LOSS_START], 0.0)
+        longest = np.maximum(sw[:, ker.S_LOSS_LONGEST], open_loss)
+        steps = max(st.steps, 1)
+        wall = self.wall_time_s
+        return {
+            "scenario": self.scenario.name,
+            "static_wheel_load_n": float(self.static_wheel_load_n[0]),
+            "mean_contact_force_n": float(sw[0, ker.S_SUM_F] / steps),
+            "peak_contact_force_n": float(sw[0, ker.S_PEAK_F]),
+            "peak_contact_force_time_s": float(sw[0, ker.S_PEAK_F_T]),
+            "longest_contact_loss_s": float(longest[0]),
+            "total_contact_loss_s": float(sw[0, ker.S_LOSS_TOTAL] + open_loss[0]),
+            "peak_sleeper_acceleration_g": float(sg[ker.G_PEAK_SLEEPER_A] / 9.80665),
+            "peak_sleeper_acceleration_time_s": float(sg[ker.G_PEAK_SLEEPER_A_T]),
+            "static_rail_deflection_m": float(self.static_rail_deflection_m[0]),
+            "peak_rail_deflection_m": float(max(sw[0, ker.S_PEAK_W], self.static_rail_deflection_m[0])),
+            "flat_depth_m": self.max_flat_depth_m,
+            "newton_iterations_mean": float(sg[ker.G_NEWTON_TOTAL] / steps),
+            "newton_iterations_max": int(sg[ker.G_NEWTON_MAX]),
+            "newton_tol_m": self.scenario.solver.newton_tol_m,
+            "dt_s": self.dt_s,
+            "sim_time_s": t,
+            "wall_time_s": wall,
+            "steps": int(st.steps),
+            "real_time_factor": (t / wall) if wall > 0 else 0.0,
+            "dofs": int(self.system.n_dofs),
+        }
