@@ -175,7 +175,6 @@ def local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand, wheel_par, dt
         for i in range(n_sec):
             force_out[w, i] = 0.0
             if sec_loc[w, i, 0] < 0 or not cand[w, i]:
-                delta_out[w, i] = -1.0
                 continue
             lc = sec_loc[w, i, 0]
             delta = y[lc] + sec_base[w, i]
@@ -302,11 +301,14 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
               spin_par, sections, delta_prev, window_origin, x_shift,
               surf, surf_origin, surf_dx,
               gap_r, gap_s, gap_size, pad_k, pad_c,
-              obs_dofs, out_every,
-              out_t, out_wheel, out_vehicle, out_obs, out_iter, stats_w, stats_g, chain_dofs):
+              obs_dofs, out_every, field_dofs, field_every,
+              out_t, out_wheel, out_vehicle, out_obs, out_iter, out_field_t, out_field_origin,
+              out_field, out_field_wheel, stats_w, stats_g, chain_dofs):
     """Advance up to n_steps, stopping early once the leading wheel reaches x_shift.
 
-    Returns (steps done, samples written, status)."""
+    Samples every out_every steps go to out_*; every field_every steps (0: never) the displacement
+    of field_dofs and each wheel's (world x, angle, normal force) go to out_field*.
+    Returns (steps done, samples written, field snapshots written, status)."""
     n = u.size
     n_w, n_sec = delta_prev.shape
     c0, c1, c2, c3, c4, c5, gamma, alpha, dt = (coef[0], coef[1], coef[2], coef[3], coef[4],
@@ -340,6 +342,7 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
     prev_dofs = np.empty(MAX_LOCAL, dtype=np.int64)
     n_prev = 0
     n_out = 0
+    n_field = 0
     iter_max_since_out = 0
     lead = 0
     for w in range(n_w):
@@ -347,7 +350,7 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
             lead = w
     for step in range(n_steps):
         if wheel_x[lead] >= x_shift:
-            return step, n_out, STATUS_OK
+            return step, n_out, n_field, STATUS_OK
         gstep = step0 + step + 1
         t_new = gstep * dt
         # Free response u* = K_eff^-1 b_n.
@@ -378,6 +381,7 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
             for i in range(n_sec):
                 if sec_loc[w, i, 0] < 0:
                     cand[w, i] = False
+                    delta_now[w, i] = -1.0
                     continue
                 d = ystar[sec_loc[w, i, 0]] + sec_base[w, i]
                 for k in range(4):
@@ -394,7 +398,7 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
                              gap_dn, gap_vn, loc_of, y, phi, jac, delta_now, force_now, resid, jmat)
         if iters < 0:
             clear_local(m, loc_of, loc_dofs)
-            return step, n_out, STATUS_NEWTON_FAILED
+            return step, n_out, n_field, STATUS_NEWTON_FAILED
         iter_max_since_out = max(iter_max_since_out, iters)
         stats_g[G_NEWTON_TOTAL] += iters
         stats_g[G_NEWTON_MAX] = max(stats_g[G_NEWTON_MAX], iters)
@@ -492,4 +496,14 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
                     out_obs[n_out, o, layer, 0] = u[d] if d >= 0 else 0.0
                     out_obs[n_out, o, layer, 1] = a[d] if d >= 0 else 0.0
             n_out += 1
-    return n_steps, n_out, STATUS_OK
+        if field_every > 0 and gstep % field_every == 0:
+            out_field_t[n_field] = t_new
+            out_field_origin[n_field] = window_origin
+            for j in range(field_dofs.size):
+                out_field[n_field, j] = u[field_dofs[j]]
+            for w in range(n_w):
+                out_field_wheel[n_field, w, 0] = window_origin + wheel_x[w]
+                out_field_wheel[n_field, w, 1] = wheel_theta[w]
+                out_field_wheel[n_field, w, 2] = -fnl[contact_dof[w]]
+            n_field += 1
+    return n_steps, n_out, n_field, STATUS_OK

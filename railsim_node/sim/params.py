@@ -251,6 +251,7 @@ class SolverParams(_Validated):
 @dataclass(frozen=True)
 class OutputParams(_Validated):
     rate_hz: float = num(10000.0, 1.0, 1e8, doc="sample rate of the output blocks")
+    field_rate_hz: float = num(2000.0, 0.0, 1e8, doc="rate of whole-track snapshots; 0: none")
     observed_sleepers: tuple[int, ...] = ()  # world sleeper indices; empty: nearest the first impact
 
 
@@ -267,10 +268,12 @@ class Scenario(_Validated):
     output: OutputParams = OutputParams()
 
     def _check(self) -> None:
-        n_out = self.solver.dt_s * self.output.rate_hz
-        if n_out > 1.0 + 1e-9:
-            raise ParameterError(f"output.rate_hz: {self.output.rate_hz:g} exceeds 1/solver.dt_s "
-                                 f"= {1 / self.solver.dt_s:g}; allowed range [1, {1 / self.solver.dt_s:g}]")
+        top = 1.0 / self.solver.dt_s
+        for name in ("rate_hz", "field_rate_hz"):
+            rate = getattr(self.output, name)
+            if rate > top * (1 + 1e-9):
+                raise ParameterError(f"output.{name}: {rate:g} exceeds 1 / solver.dt_s; "
+                                     f"allowed range [{0 if name == 'field_rate_hz' else 1}, {top:g}]")
 
 
 # --- building from plain data (YAML) ----------------------------------------------------------

@@ -5,9 +5,29 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Iterable
 
+import re
+
 import yaml
 
 from .params import ParameterError, Scenario, from_dict, to_dict
+
+
+class _Loader(yaml.SafeLoader):
+    """SafeLoader that reads 1e9 and 206.0e9 as floats (YAML 1.2), not as strings (YAML 1.1)."""
+
+
+_Loader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+                   |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+                   |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+                   |[-+]?\.(?:inf|Inf|INF)
+                   |\.(?:nan|NaN|NAN))$""", re.X),
+    list("-+0123456789."))
+
+
+def yaml_load(text: str):
+    return yaml.load(text, Loader=_Loader)
 
 CONFIG_DIR = Path(__file__).resolve().parents[2] / "msgs_config"
 DEFAULT_SCENARIO_FILE = CONFIG_DIR / "scenarios" / "paper_2014.yaml"
@@ -19,7 +39,7 @@ def _read_yaml(path: Path) -> dict:
     except OSError as exc:
         raise ParameterError(f"scenario: cannot read {path}: {exc.strerror}") from None
     try:
-        data = yaml.safe_load(text)
+        data = yaml_load(text)
     except yaml.YAMLError as exc:
         raise ParameterError(f"scenario: {path} is not valid YAML: {exc}") from None
     if data is None:
@@ -35,7 +55,7 @@ def parse_override(text: str) -> tuple[list[str], object]:
     if not sep or not key.strip():
         raise ParameterError(f"--set: {text!r} is not of the form KEY=VALUE")
     try:
-        value = yaml.safe_load(raw) if raw.strip() else None
+        value = yaml_load(raw) if raw.strip() else None
     except yaml.YAMLError:
         raise ParameterError(f"--set {key}: {raw!r} is not a valid YAML value") from None
     return key.strip().split("."), value

@@ -37,6 +37,37 @@ class SimulationError(RuntimeError):
 
 
 @dataclass
+class TrackFields:
+    """Snapshots of the whole track window at output.field_rate_hz (for the 3D view and the rail
+    profile topic). Positions: rail node i at window_origin_m + i * node_spacing_m, sleeper j at
+    window_origin_m + j * sleeper_spacing_m, world sleeper number first_sleeper + j."""
+
+    node_spacing_m: float
+    sleeper_spacing_m: float
+    time_s: np.ndarray  # (k,)
+    window_origin_m: np.ndarray  # (k,)
+    rail_deflection_m: np.ndarray  # (k, rail nodes), down positive
+    sleeper_displacement_m: np.ndarray  # (k, sleepers)
+    soil_displacement_m: np.ndarray  # (k, sleepers, 3)
+    wheel_position_m: np.ndarray  # (k, wheels), world x
+    wheel_angle_rad: np.ndarray  # (k, wheels)
+    contact_normal_force_n: np.ndarray  # (k, wheels)
+
+    @property
+    def first_sleeper(self) -> np.ndarray:
+        return np.rint(self.window_origin_m / self.sleeper_spacing_m).astype(np.int64)
+
+    def __len__(self) -> int:
+        return int(self.time_s.size)
+
+    @classmethod
+    def concatenate(cls, parts: list["TrackFields"]) -> "TrackFields":
+        arrays = {f.name: np.concatenate([getattr(p, f.name) for p in parts])
+                  for f in fields(cls) if f.name not in ("node_spacing_m", "sleeper_spacing_m")}
+        return cls(parts[0].node_spacing_m, parts[0].sleeper_spacing_m, **arrays)
+
+
+@dataclass
 class SampleBlock:
     """Samples at the output rate; arrays are (samples, ...)."""
 
@@ -59,13 +90,16 @@ class SampleBlock:
     soil_displacement_m: np.ndarray  # (k, observed sleepers, 3 layers)
     soil_acceleration_m_s2: np.ndarray
     newton_iterations: np.ndarray  # (k,) most iterations of any step since the previous sample
+    fields: TrackFields
 
     def __len__(self) -> int:
         return int(self.time_s.size)
 
     @classmethod
     def concatenate(cls, blocks: list["SampleBlock"]) -> "SampleBlock":
-        return cls(**{f.name: np.concatenate([getattr(b, f.name) for b in blocks]) for f in fields(cls)})
+        arrays = {f.name: np.concatenate([getattr(b, f.name) for b in blocks])
+                  for f in fields(cls) if f.name != "fields"}
+        return cls(**arrays, fields=TrackFields.concatenate([b.fields for b in blocks]))
 
 
 @dataclass
@@ -135,6 +169,9 @@ class Simulation:
         self.dt_s = sc.solver.dt_s
         self.out_every = max(1, int(round(1.0 / (sc.output.rate_hz * self.dt_s))))
         self.output_rate_hz = 1.0 / (self.out_every * self.dt_s)
+        rate = sc.output.field_rate_hz
+        self.field_every = max(1, int(round(1.0 / (rate * self.dt_s)))) if rate > 0 else 0
+        self.field_rate_hz = 1.0 / (self.field_every * self.dt_s) if rate > 0 else 0.0
         self._coef = ker.hht_coefficients(self.dt_s, sc.solver.hht_alpha)
         self._shift_src = shift_map(self.system.dofs, sc.track.elements_per_bay)
         self.static_wheel_load_n = np.array([static_wheel_load_n(v, sc.gravity_m_s2) for v in self.vehicles])
@@ -147,6 +184,8 @@ class Simulation:
         self._initial_shape = RailShape(sc.rail.initial_shape)
         self._update_shape_load()
         self._observed = self._observed_sleepers()
+        dofs = self.system.dofs
+        self._field_dofs = np.concatenate([dofs.rail_w, dofs.sleeper, dofs.soil.ravel()])
         self.state = self._static_state()
         self.static_rail_deflection_m = self._rail_deflection_now()
         self._initial_state = self._copy_state(self.state)
@@ -396,8 +435,11 @@ class Simulation:
         started = time.perf_counter()
         st, sys_ = self.state, self.system
         n_samples = (st.steps + n_steps) // self.out_every - st.steps // self.out_every
+        n_fields = ((st.steps + n_steps) // self.field_every - st.steps // self.field_every
+                    if self.field_every else 0)
         out = self._alloc_out(n_samples)
-        done, written = 0, 0
+        out_f = self._alloc_fields(n_fields)
+        done, written, written_f = 0, 0, 0
         m_arr, c_arr, k_arr = _csr(sys_.mass), _csr(sys_.damping), _csr(sys_.stiffness)
         pad = self.scenario.track.pad
         chain = np.full((self.n_wheels, CHAIN_MAX), -1, dtype=np.int64)
@@ -409,7 +451,8 @@ class Simulation:
             self._cover_surface(st.window_origin_m, st.wheel_x)
             gap_r, gap_s, gap_g = self._gap_arrays(st.window_origin_m)
             views = [a[written:] for a in out]
-            k, n_out, status = ker.run_steps(
+            views_f = [a[written_f:] for a in out_f]
+            k, n_out, n_f, status = ker.run_steps(
                 n_steps - done, st.steps, self._coef, self.scenario.solver.newton_tol_m,
                 self.scenario.solver.newton_max_iter, *m_arr, *c_arr, *k_arr, *self._lu_arrays,
                 self._cols, self._col_slot, self._load, st.u, st.v, st.a, st.fnl,
@@ -419,10 +462,11 @@ class Simulation:
                 st.delta_prev, st.window_origin_m, self._x_lo + sys_.bay_m, self._surface.values_m,
                 self._surface.origin_m, self._surface.spacing_m, gap_r, gap_s, gap_g,
                 pad.stiffness_n_m, pad.damping_n_s_m, self._obs_dofs(st.window_origin_m), self.out_every,
-                *views, st.stats_w, st.stats_g, chain)
+                self._field_dofs, self.field_every, *views, *views_f, st.stats_w, st.stats_g, chain)
             st.steps += k
             done += k
             written += n_out
+            written_f += n_f
             if status != ker.STATUS_OK:
                 self.wall_time_s += time.perf_counter() - started
                 raise SimulationError(
@@ -431,7 +475,7 @@ class Simulation:
                     f"(tolerance solver.newton_tol_m = {self.scenario.solver.newton_tol_m:g}); "
                     f"try a smaller solver.dt_s")
         self.wall_time_s += time.perf_counter() - started
-        return self._block(out, written)
+        return self._block(out, written, out_f, written_f)
 
     def advance_to(self, t_s: float) -> SampleBlock:
         """Step until the simulation time reaches t_s (to the nearest step)."""
@@ -464,8 +508,22 @@ class Simulation:
         return [np.zeros(n), np.zeros((n, nw, ker.W_FIELDS)), np.zeros((n, nw, CHAIN_MAX, 3)),
                 np.zeros((n, no, 4, 2)), np.zeros(n, dtype=np.int64)]
 
-    def _block(self, out, n: int) -> SampleBlock:
+    def _alloc_fields(self, n: int):
+        nw = self.n_wheels
+        return [np.zeros(n), np.zeros(n), np.zeros((n, self._field_dofs.size)), np.zeros((n, nw, 3))]
+
+    def _block(self, out, n: int, out_f, n_f: int) -> SampleBlock:
         t, wh, veh, obs, it = (a[:n] for a in out)
+        ft, forigin, field, fwheel = (a[:n_f] for a in out_f)
+        dofs = self.system.dofs
+        n_nodes, n_sl = len(dofs.rail_w), len(dofs.sleeper)
+        track_fields = TrackFields(
+            node_spacing_m=self.system.element_m, sleeper_spacing_m=self.system.bay_m, time_s=ft,
+            window_origin_m=forigin, rail_deflection_m=field[:, :n_nodes],
+            sleeper_displacement_m=field[:, n_nodes:n_nodes + n_sl],
+            soil_displacement_m=field[:, n_nodes + n_sl:].reshape(n_f, n_sl, 3),
+            wheel_position_m=fwheel[:, :, 0], wheel_angle_rad=fwheel[:, :, 1],
+            contact_normal_force_n=fwheel[:, :, 2])
         return SampleBlock(
             time_s=t, contact_normal_force_n=wh[:, :, ker.W_NORMAL], contact_tangential_force_n=wh[:, :, ker.W_TANGENTIAL],
             penetration_m=wh[:, :, ker.W_PENETRATION], contact_length_m=wh[:, :, ker.W_CONTACT_LENGTH],
@@ -475,7 +533,7 @@ class Simulation:
             vehicle_displacement_m=veh[..., 0], vehicle_velocity_m_s=veh[..., 1],
             vehicle_acceleration_m_s2=veh[..., 2], sleeper_displacement_m=obs[:, :, 0, 0],
             sleeper_acceleration_m_s2=obs[:, :, 0, 1], soil_displacement_m=obs[:, :, 1:, 0],
-            soil_acceleration_m_s2=obs[:, :, 1:, 1], newton_iterations=it)
+            soil_acceleration_m_s2=obs[:, :, 1:, 1], newton_iterations=it, fields=track_fields)
 
     # --- inspection ------------------------------------------------------------------------
 

@@ -1,0 +1,1 @@
+"""Subcommands of `railsim`; see railsim_node/cli.py."""
