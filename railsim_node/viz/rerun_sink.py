@@ -1,0 +1,155 @@
+"""`RerunSink`: the simulation's sample blocks into the rerun 3D scene (`scene.py`).
+
+    sink = RerunSink("run.rrd", sim)                    # what `railsim simulate --rrd` does
+    sink = RerunSink.for_mode("spawn,save", sim)        # the node's `rerun` parameter
+    for block in ...: sink.write(block)
+    sink.close()
+
+Modes (`for_mode`; combine with "," or "+", e.g. "spawn,save"):
+  off      nothing (for_mode returns None)
+  save     write an .rrd (default path recordings/<scenario>-<UTC time>.rrd); the headless default
+  spawn    start a native rerun viewer listening on 127.0.0.1:<port> and stream to it
+  connect  stream to a running viewer or server at `url` (gRPC, default rerun+http://127.0.0.1:9876/proxy)
+  serve    host a gRPC server on `bind` (default 127.0.0.1, never all interfaces unless asked) and
+           `port`; viewers connect with `rerun <sink.server_uri>`
+All of them can be combined (rerun tees one recording into several sinks).
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from .scene import Frames, Outputs, Scene, SceneGeometry, SceneSettings, Series
+
+MODES = ("off", "save", "spawn", "connect", "serve")
+DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
+
+
+def parse_modes(mode: str | list[str] | tuple[str, ...]) -> set[str]:
+    """"spawn,save" -> {"spawn", "save"}; raises ValueError naming the allowed values."""
+    parts = mode if isinstance(mode, (list, tuple)) else str(mode).replace("+", ",").split(",")
+    modes = {p.strip().lower() for p in parts if p.strip()}
+    bad = modes - set(MODES)
+    if bad or not modes:
+        raise ValueError(f"rerun: {mode!r} is not a mode; allowed: {', '.join(MODES)} "
+                         f"(several joined with ',', e.g. 'spawn,save')")
+    if "off" in modes and len(modes) > 1:
+        raise ValueError(f"rerun: {mode!r} combines 'off' with other modes")
+    return modes - {"off"}
+
+
+def frames_from_block(block, vehicle_t: np.ndarray, vehicle_u: np.ndarray) -> Frames:
+    """The block's track snapshots, with the vehicle displacement interpolated at their times."""
+    f = block.fields
+    n = len(f)
+    if vehicle_t.size:
+        u = np.empty((n,) + vehicle_u.shape[1:])
+        flat_u = vehicle_u.reshape(vehicle_u.shape[0], -1)
+        flat_out = u.reshape(n, -1)
+        for c in range(flat_u.shape[1]):
+            flat_out[:, c] = np.interp(f.time_s, vehicle_t, flat_u[:, c])
+    else:
+        u = np.zeros((n, f.wheel_position_m.shape[1], 4))
+    return Frames(time_s=f.time_s, window_origin_m=f.window_origin_m, rail_deflection_m=f.rail_deflection_m,
+                  sleeper_displacement_m=f.sleeper_displacement_m, soil_displacement_m=f.soil_displacement_m,
+                  wheel_position_m=f.wheel_position_m, wheel_angle_rad=f.wheel_angle_rad,
+                  contact_normal_force_n=f.contact_normal_force_n, vehicle_displacement_m=u)
+
+
+def series_from_block(block) -> Series:
+    return Series(time_s=block.time_s, contact_normal_force_n=block.contact_normal_force_n,
+                  penetration_m=block.penetration_m, rail_deflection_m=block.rail_deflection_m,
+                  sleeper_acceleration_m_s2=block.sleeper_acceleration_m_s2,
+                  soil_acceleration_m_s2=block.soil_acceleration_m_s2)
+
+
+class RerunSink:
+    """A `Sink` (railsim_node/sinks.py) that draws the run in rerun.
+
+    `path` (an .rrd file) is the offline case; `outputs` (scene.Outputs) replaces it for live modes.
+    `settings` (scene.SceneSettings) sets the exaggeration, force arrow scale and frame decimation.
+    `min_batch_frames`: blocks are buffered until this many track snapshots are pending, so a node
+    stepping in small chunks still logs in batches (1 = log every block as it comes)."""
+
+    def __init__(self, path: str | Path | None, sim, *, outputs: Outputs | None = None,
+                 settings: SceneSettings | None = None, min_batch_frames: int = 1,
+                 recording_id: str | None = None):
+        if outputs is None:
+            if path is None:
+                raise ValueError("RerunSink needs a path or outputs")
+            outputs = Outputs(save_path=Path(path))
+        self.geometry = SceneGeometry.from_simulation(sim)
+        self.scene = Scene(self.geometry, outputs, settings, recording_id=recording_id)
+        self.min_batch_frames = max(1, int(min_batch_frames))
+        self._pending: list = []
+        self._pending_frames = 0
+        # Vehicle displacements of the latest sample, carried over to interpolate across blocks.
+        st = sim.track_state()
+        self._last_t = np.array([st.time_s])
+        self._last_u = np.asarray(st.vehicle_displacement_m)[None].astype(float)
+        self.closed = False
+
+    @classmethod
+    def for_mode(cls, mode, sim, path: str | Path | None = None, url: str | None = None, *,
+                 port: int = 9876, bind: str = "127.0.0.1", recordings_dir: str | Path = "recordings",
+                 settings: SceneSettings | None = None, min_batch_frames: int = 20) -> "RerunSink | None":
+        """The node's `rerun` parameter: see the module docstring. Returns None for "off"."""
+        modes = parse_modes(mode)
+        if not modes:
+            return None
+        save = None
+        if "save" in modes:
+            save = Path(path) if path else Path(recordings_dir) / (
+                f"{sim.scenario.name}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}.rrd")
+        outputs = Outputs(save_path=save,
+                          connect_url=(url or DEFAULT_URL) if "connect" in modes else None,
+                          spawn="spawn" in modes, spawn_port=port,
+                          serve_bind=bind if "serve" in modes else None, serve_port=port)
+        return cls(None, sim, outputs=outputs, settings=settings, min_batch_frames=min_batch_frames)
+
+    @property
+    def path(self) -> Path | None:
+        return self.scene.outputs.save_path
+
+    @property
+    def server_uri(self) -> str | None:
+        return self.scene.server_uri
+
+    def write(self, block) -> None:
+        if self.closed:
+            raise RuntimeError("RerunSink.write after close")
+        if len(block) == 0 and len(block.fields) == 0:
+            return
+        self._pending.append(block)
+        self._pending_frames += len(block.fields)
+        if self._pending_frames >= self.min_batch_frames:
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self._pending:
+            return
+        blocks, self._pending, self._pending_frames = self._pending, [], 0
+        block = blocks[0] if len(blocks) == 1 else type(blocks[0]).concatenate(blocks)
+        t = np.concatenate([self._last_t, block.time_s])
+        u = np.concatenate([self._last_u, block.vehicle_displacement_m])
+        self.scene.log_frames(frames_from_block(block, t, u))
+        self.scene.log_series(series_from_block(block))
+        if len(block):
+            self._last_t = block.time_s[-1:].copy()
+            self._last_u = block.vehicle_displacement_m[-1:].copy()
+
+    @property
+    def frames_logged(self) -> int:
+        return self.scene.frames_logged
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        try:
+            self._flush()
+        finally:
+            self.closed = True
+            self.scene.close()

@@ -1,0 +1,588 @@
+"""The rerun 3D scene of a run: every rerun call of railsim lives in this module.
+
+rerun-sdk's Python API changes between minor releases (it is pinned to 0.41.*); keeping the calls
+here means an upgrade touches one file. The scene is built from plain numpy arrays (`Frames`,
+`Series`), so it can be fed from the simulation's `SampleBlock`s (`rerun_sink.py`) or from an MCAP
+recording (`commands/view.py`).
+
+Coordinates: rerun world is right-handed, z up, metres; x along the track (the wheel rolls towards
++x), y across. The core's vertical displacements are down-positive; here z = -scale * u. Every
+vertical deviation (rail deflection, sleeper and soil displacements, the wheel's out-of-roundness,
+the vehicle's dynamic displacements) is exaggerated by the same `SceneSettings.scale`, so what
+touches on screen touches in the model.
+
+Entities (all under `world/` for the 3D view, `plots/` for the time series):
+  world/rail                      LineStrips3D, one strip per frame (the deformed rail)
+  world/sleepers                  Boxes3D, centers per frame (sizes static)
+  world/soil/layer_{1,2,3}        Boxes3D, centers per frame
+  world/wheel_{w}                 Transform3D per frame (translation + rotation about +y)
+  world/wheel_{w}/outline         LineStrips3D, static, drawn from R(phi) in the wheel's frame
+  world/wheel_{w}/spokes          LineStrips3D, static (the spoke to the flat is red)
+  world/contact_{w}               Points3D per frame
+  world/force_{w}                 Arrows3D per frame, length = force * force_scale_m_per_n
+  world/bogie_{w}, world/car_body_{w}, world/suspension_{w}   per frame
+  plots/contact_force/wheel_{w} (kN), plots/penetration/wheel_{w} (mm),
+  plots/rail_deflection/wheel_{w} (mm, down +), plots/sleeper_acceleration/sleeper_{n} (m/s^2),
+  plots/soil_acceleration/sleeper_{n}_layer_{k} (m/s^2)
+Timeline: "sim_time" (duration, seconds).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable, Sequence
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+APP_ID = "railsim"
+TIMELINE = "sim_time"
+
+# Drawing dimensions (metres); only the look of the scene, not the model.
+RAIL_RADIUS_M = 0.03
+SLEEPER_TOP_Z_M = -0.19  # below the rail head: R65 height 0.18 m + pad
+SLEEPER_HALF_M = (0.14, 0.45, 0.11)
+SOIL_TOP_Z_M = -0.45
+SOIL_LAYER_PITCH_M = 0.26
+SOIL_HALF_M = (0.22, 0.55, 0.10)
+BOGIE_ABOVE_AXLE_M = 0.45
+BOGIE_HALF_M = (1.10, 0.35, 0.12)
+BODY_ABOVE_AXLE_M = 1.55
+BODY_HALF_M = (1.80, 0.60, 0.45)
+
+COLORS = {
+    "rail": (90, 110, 140),
+    "sleeper": (150, 150, 145),
+    "soil": [(140, 100, 60), (120, 85, 50), (100, 70, 40)],
+    "wheel": (170, 40, 40),
+    "spoke": (110, 110, 110),
+    "flat": (255, 40, 40),
+    "contact": (255, 200, 0),
+    "force": (255, 130, 0),
+    "bogie": (70, 140, 90),
+    "body": (60, 90, 170),
+    "suspension": (200, 200, 200),
+}
+
+
+@dataclass(frozen=True)
+class SceneSettings:
+    """How the scene is drawn and how often it is logged."""
+
+    scale: float = 50.0  # exaggeration of every vertical deviation (displacements, out-of-roundness)
+    force_scale_m_per_n: float = 2.0e-6  # force arrow length: 1 m per 500 kN
+    wheel_points: int = 1440  # points of the wheel outline
+    frame_every: int = 1  # log every n-th track snapshot (block.fields, 2 kHz by default)
+    plots: bool = True  # the time series beside the 3D view
+
+    def __post_init__(self):
+        if not (self.scale > 0 and math.isfinite(self.scale)):
+            raise ValueError(f"scale: {self.scale} must be a positive number")
+        if not self.force_scale_m_per_n > 0:
+            raise ValueError(f"force_scale_m_per_n: {self.force_scale_m_per_n} must be positive")
+        if self.wheel_points < 16:
+            raise ValueError(f"wheel_points: {self.wheel_points} must be at least 16")
+        if self.frame_every < 1:
+            raise ValueError(f"frame_every: {self.frame_every} must be at least 1")
+
+
+def _first_contact_x(sc) -> float:
+    return float(sc.vehicle.start_position_m + sc.vehicle.speed_m_s * sc.wheel.first_flat_contact_time_s)
+
+
+@dataclass(frozen=True)
+class SceneGeometry:
+    """What does not change during a run."""
+
+    node_spacing_m: float
+    sleeper_spacing_m: float
+    wheel_radius_m: tuple[float, ...]  # nominal radius per wheel
+    wheel_radius_at: tuple[Callable[[np.ndarray], np.ndarray], ...]  # R(phi) per wheel
+    flat_angles_rad: tuple[tuple[float, ...], ...]  # body angle of each flat's centre, per wheel
+    observed_sleepers: tuple[int, ...]
+    focus_x_m: float = 0.0  # where the 3D view looks first: the first flat contact
+    name: str = "railsim"
+
+    @property
+    def n_wheels(self) -> int:
+        return len(self.wheel_radius_m)
+
+    @classmethod
+    def from_simulation(cls, sim) -> "SceneGeometry":
+        sc = sim.scenario
+        return cls(
+            node_spacing_m=float(sim.system.element_m),
+            sleeper_spacing_m=float(sim.system.bay_m),
+            wheel_radius_m=tuple(float(w.radius_m) for w in sim.wheels),
+            wheel_radius_at=tuple(p.radius_at for p in sim.profiles),
+            flat_angles_rad=tuple(tuple(math.radians(f.angle_deg) for f in w.flats) for w in sim.wheels),
+            observed_sleepers=tuple(int(n) for n in sim.observed_sleepers),
+            focus_x_m=_first_contact_x(sc),
+            name=sc.name,
+        )
+
+    @classmethod
+    def from_scenario(cls, sc, observed_sleepers: Sequence[int] | None = None) -> "SceneGeometry":
+        """Without building a Simulation (e.g. from the scenario stored in a recording)."""
+        from ..sim.wheel import WheelProfile
+
+        wheels = [sc.wheel]
+        spacing = sc.track.sleeper_spacing_m
+        if observed_sleepers is None:
+            if sc.output.observed_sleepers:
+                observed_sleepers = list(sc.output.observed_sleepers)
+            else:
+                observed_sleepers = [int(round(_first_contact_x(sc) / spacing))]
+        return cls(
+            node_spacing_m=spacing / sc.track.elements_per_bay,
+            sleeper_spacing_m=spacing,
+            wheel_radius_m=tuple(float(w.radius_m) for w in wheels),
+            wheel_radius_at=tuple(WheelProfile.from_params(w).radius_at for w in wheels),
+            flat_angles_rad=tuple(tuple(math.radians(f.angle_deg) for f in w.flats) for w in wheels),
+            observed_sleepers=tuple(int(n) for n in observed_sleepers),
+            focus_x_m=_first_contact_x(sc),
+            name=sc.name,
+        )
+
+
+@dataclass
+class Frames:
+    """Whole-track snapshots (the layout of `TrackFields` plus the vehicle), shapes (f, ...)."""
+
+    time_s: np.ndarray  # (f,)
+    window_origin_m: np.ndarray  # (f,)
+    rail_deflection_m: np.ndarray  # (f, nodes), down +
+    sleeper_displacement_m: np.ndarray  # (f, sleepers)
+    soil_displacement_m: np.ndarray  # (f, sleepers, 3)
+    wheel_position_m: np.ndarray  # (f, wheels)
+    wheel_angle_rad: np.ndarray  # (f, wheels)
+    contact_normal_force_n: np.ndarray  # (f, wheels)
+    vehicle_displacement_m: np.ndarray  # (f, wheels, 4): car body, bogie, wheelset, contact mass
+
+    def __len__(self) -> int:
+        return int(self.time_s.size)
+
+    def take(self, index: np.ndarray) -> "Frames":
+        return Frames(**{k: v[index] for k, v in self.__dict__.items()})
+
+
+@dataclass
+class Series:
+    """Time series at the output rate, shapes (k, ...)."""
+
+    time_s: np.ndarray
+    contact_normal_force_n: np.ndarray  # (k, wheels)
+    penetration_m: np.ndarray  # (k, wheels)
+    rail_deflection_m: np.ndarray  # (k, wheels), down +
+    sleeper_acceleration_m_s2: np.ndarray  # (k, observed)
+    soil_acceleration_m_s2: np.ndarray  # (k, observed, 3)
+
+    def __len__(self) -> int:
+        return int(self.time_s.size)
+
+
+def blueprint(geometry: SceneGeometry, settings: SceneSettings) -> rrb.Blueprint:
+    """3D view on the left, the plots stacked on the right, sim_time selected."""
+    x = geometry.focus_x_m
+    eye = rrb.archetypes.EyeControls3D(position=[x - 0.9, -4.2, 1.0], look_target=[x, 0.0, 0.15],
+                                       eye_up=[0.0, 0.0, 1.0])
+    view3d = rrb.Spatial3DView(origin="world", name="track", eye_controls=eye)
+    plots = [rrb.TimeSeriesView(origin="plots/contact_force", name="contact force (kN)"),
+             rrb.TimeSeriesView(origin="plots/penetration", name="penetration (mm)"),
+             rrb.TimeSeriesView(origin="plots/rail_deflection", name="rail deflection (mm, down +)"),
+             rrb.TimeSeriesView(origin="plots/sleeper_acceleration", name="sleeper acceleration (m/s²)"),
+             rrb.TimeSeriesView(origin="plots/soil_acceleration", name="soil acceleration (m/s²)")]
+    if not settings.plots:
+        body = view3d
+    else:
+        body = rrb.Horizontal(view3d, rrb.Vertical(*plots), column_shares=[3, 2])
+    return rrb.Blueprint(body, rrb.TimePanel(timeline=TIMELINE, state="collapsed"),
+                         rrb.SelectionPanel(state="hidden"), rrb.BlueprintPanel(state="hidden"),
+                         auto_layout=False, auto_views=False)
+
+
+def new_recording(name: str, recording_id: str | None = None) -> rr.RecordingStream:
+    """A recording stream with no wall-clock data in it (deterministic files)."""
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id or f"railsim-{name}", send_properties=False)
+    rec.set_log_time_enabled(False)
+    rec.set_log_tick_enabled(False)
+    return rec
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """Where a scene goes: any combination rerun allows."""
+
+    save_path: Path | None = None  # write an .rrd
+    connect_url: str | None = None  # stream to a running viewer/server (gRPC)
+    spawn: bool = False  # start a native viewer and stream to it
+    spawn_port: int = 9876
+    serve_bind: str | None = None  # host a gRPC server (e.g. "127.0.0.1")
+    serve_port: int = 9876
+
+    def any(self) -> bool:
+        return bool(self.save_path or self.connect_url or self.spawn or self.serve_bind)
+
+
+def _rerun_executable() -> str | None:
+    import shutil
+    import sys
+
+    here = Path(sys.executable).parent / "rerun"
+    return str(here) if here.exists() else shutil.which("rerun")
+
+
+class Scene:
+    """Logs the scene of one run to a rerun recording stream."""
+
+    def __init__(self, geometry: SceneGeometry, outputs: Outputs,
+                 settings: SceneSettings | None = None, recording_id: str | None = None):
+        self.geometry = geometry
+        self.settings = settings or SceneSettings()
+        self.outputs = outputs
+        self.rec = new_recording(geometry.name, recording_id)
+        self.frames_logged = 0
+        self.samples_logged = 0
+        self._field_counter = 0  # snapshots seen, for frame_every
+        self._vehicle_ref: np.ndarray | None = None
+        self._server_uri: str | None = None
+        self._attach(outputs)
+        self._log_static()
+
+    # --- outputs ------------------------------------------------------------------------------
+
+    def _attach(self, out: Outputs) -> None:
+        sinks = []
+        if out.save_path is not None:
+            Path(out.save_path).parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(out.save_path)))
+        if out.spawn:
+            from rerun_bindings import spawn as _spawn  # the SDK's own spawner, with an explicit path
+
+            _spawn(port=out.spawn_port, memory_limit="75%", server_memory_limit="1GiB",
+                   hide_welcome_screen=True, detach_process=True, executable_name="rerun",
+                   executable_path=_rerun_executable(), extra_env=[("RERUN_APP_ONLY", "true")],
+                   headless=False)
+            sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{out.spawn_port}/proxy"))
+        if out.connect_url:
+            sinks.append(rr.GrpcSink(out.connect_url))
+        if out.serve_bind:
+            server = rr.GrpcServerSink(bind_ip=out.serve_bind, port=out.serve_port)
+            self._server_uri = server.uri
+            sinks.append(server)
+        if not sinks:
+            raise ValueError("Scene needs at least one output (save, spawn, connect or serve)")
+        self.rec.set_sinks(*sinks, default_blueprint=blueprint(self.geometry, self.settings))
+
+    @property
+    def server_uri(self) -> str | None:
+        """The URL a viewer connects to when the scene hosts a gRPC server."""
+        return self._server_uri
+
+    # --- fixed geometry -----------------------------------------------------------------------
+
+    def _log_static(self) -> None:
+        rec, g, s = self.rec, self.geometry, self.settings
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log("world/rail", rr.LineStrips3D.from_fields(radii=RAIL_RADIUS_M, colors=COLORS["rail"]), static=True)
+        rec.log("world/sleepers", rr.Boxes3D(half_sizes=[SLEEPER_HALF_M], colors=COLORS["sleeper"],
+                                             fill_mode="solid"), static=True)
+        for k in range(3):
+            rec.log(f"world/soil/layer_{k + 1}", rr.Boxes3D(half_sizes=[SOIL_HALF_M], colors=COLORS["soil"][k],
+                                                            fill_mode="solid"), static=True)
+        phi = np.linspace(0.0, 2.0 * np.pi, s.wheel_points + 1)
+        for w in range(g.n_wheels):
+            r0 = g.wheel_radius_m[w]
+            r = r0 + s.scale * (np.asarray(g.wheel_radius_at[w](phi)) - r0)
+            outline = np.stack([r * np.sin(phi), np.zeros_like(phi), -r * np.cos(phi)], axis=1)
+            rec.log(f"world/wheel_{w}/outline", rr.LineStrips3D([outline], radii=0.012, colors=COLORS["wheel"]),
+                    static=True)
+            spokes, colors = [], []
+            flats = g.flat_angles_rad[w]
+            base = flats[0] if flats else 0.0
+            others = [base + q * np.pi / 2 for q in range(0 if not flats else 1, 4)]
+            for a in list(flats) + others:
+                rr_ = r0 + s.scale * (float(g.wheel_radius_at[w](np.array([a]))[0]) - r0)
+                spokes.append([[0.0, 0.0, 0.0], [rr_ * math.sin(a), 0.0, -rr_ * math.cos(a)]])
+                colors.append(COLORS["flat"] if len(colors) < len(flats) else COLORS["spoke"])
+            rec.log(f"world/wheel_{w}/spokes", rr.LineStrips3D(spokes, radii=0.008, colors=colors), static=True)
+            rec.log(f"world/contact_{w}", rr.Points3D.from_fields(radii=0.03, colors=COLORS["contact"]),
+                    static=True)
+            rec.log(f"world/force_{w}", rr.Arrows3D.from_fields(radii=0.02, colors=COLORS["force"]),
+                    static=True)
+            rec.log(f"world/bogie_{w}", rr.Boxes3D(half_sizes=[BOGIE_HALF_M], colors=COLORS["bogie"],
+                                                   fill_mode="solid"), static=True)
+            rec.log(f"world/car_body_{w}", rr.Boxes3D(half_sizes=[BODY_HALF_M], colors=COLORS["body"]),
+                    static=True)
+            rec.log(f"world/suspension_{w}", rr.LineStrips3D.from_fields(radii=0.01, colors=COLORS["suspension"]),
+                    static=True)
+        if s.plots:
+            self._log_series_styles()
+
+    def _log_series_styles(self) -> None:
+        rec, g = self.rec, self.geometry
+        for w in range(g.n_wheels):
+            rec.log(f"plots/contact_force/wheel_{w}", rr.SeriesLines(names=f"wheel {w}", colors=COLORS["force"]),
+                    static=True)
+            rec.log(f"plots/penetration/wheel_{w}", rr.SeriesLines(names=f"wheel {w}", colors=COLORS["wheel"]),
+                    static=True)
+            rec.log(f"plots/rail_deflection/wheel_{w}", rr.SeriesLines(names=f"under wheel {w}",
+                                                                       colors=COLORS["rail"]), static=True)
+        for n in g.observed_sleepers:
+            rec.log(f"plots/sleeper_acceleration/sleeper_{n}",
+                    rr.SeriesLines(names=f"sleeper {n}", colors=COLORS["sleeper"]), static=True)
+            for k in range(3):
+                rec.log(f"plots/soil_acceleration/sleeper_{n}_layer_{k + 1}",
+                        rr.SeriesLines(names=f"sleeper {n} layer {k + 1}", colors=COLORS["soil"][k]), static=True)
+
+    # --- per frame ----------------------------------------------------------------------------
+
+    def log_frames(self, fr: Frames) -> int:
+        """Log whole-track snapshots as one batch per entity. Returns the number of frames logged."""
+        f = len(fr)
+        if f == 0:
+            return 0
+        keep = (self._field_counter + np.arange(f)) % self.settings.frame_every == 0
+        self._field_counter += f
+        if not keep.all():
+            fr = fr.take(np.flatnonzero(keep))
+            f = len(fr)
+            if f == 0:
+                return 0
+        if self._vehicle_ref is None:
+            self._vehicle_ref = fr.vehicle_displacement_m[0].copy()
+        rec, g, k = self.rec, self.geometry, self.settings.scale
+        index = [rr.TimeColumn(TIMELINE, duration=fr.time_s)]
+
+        # Rail: node i at origin + i h.
+        n_nodes = fr.rail_deflection_m.shape[1]
+        x = fr.window_origin_m[:, None] + np.arange(n_nodes)[None, :] * g.node_spacing_m
+        rail = np.stack([x, np.zeros_like(x), -k * fr.rail_deflection_m], axis=2)
+        rec.send_columns("world/rail", indexes=index, columns=rr.LineStrips3D.columns(strips=rail))
+
+        # Sleepers and soil masses: sleeper j at origin + j L.
+        n_sl = fr.sleeper_displacement_m.shape[1]
+        xs = fr.window_origin_m[:, None] + np.arange(n_sl)[None, :] * g.sleeper_spacing_m
+        lengths = np.full(f, n_sl)
+        zc = SLEEPER_TOP_Z_M - SLEEPER_HALF_M[2] - k * fr.sleeper_displacement_m
+        centers = np.stack([xs, np.zeros_like(xs), zc], axis=2).reshape(-1, 3)
+        rec.send_columns("world/sleepers", indexes=index,
+                         columns=rr.Boxes3D.columns(centers=centers).partition(lengths))
+        for layer in range(3):
+            zc = (SOIL_TOP_Z_M - SOIL_HALF_M[2] - layer * SOIL_LAYER_PITCH_M
+                  - k * fr.soil_displacement_m[:, :, layer])
+            centers = np.stack([xs, np.zeros_like(xs), zc], axis=2).reshape(-1, 3)
+            rec.send_columns(f"world/soil/layer_{layer + 1}", indexes=index,
+                             columns=rr.Boxes3D.columns(centers=centers).partition(lengths))
+
+        # Wheels and the vehicle above them.
+        ref = self._vehicle_ref
+        for w in range(g.n_wheels):
+            r0 = g.wheel_radius_m[w]
+            xw = fr.wheel_position_m[:, w]
+            u = fr.vehicle_displacement_m[:, w, :]
+            zw = r0 - k * u[:, 3]  # the contact mass carries the rim
+            half = 0.5 * fr.wheel_angle_rad[:, w]
+            quat = np.stack([np.zeros(f), np.sin(half), np.zeros(f), np.cos(half)], axis=1)
+            centre = np.stack([xw, np.zeros(f), zw], axis=1)
+            rec.send_columns(f"world/wheel_{w}", indexes=index,
+                             columns=rr.Transform3D.columns(translation=centre, quaternion=quat))
+            # Contact point on the deformed rail under the wheel centre.
+            pos = (xw - fr.window_origin_m) / g.node_spacing_m
+            i0 = np.clip(np.floor(pos).astype(int), 0, n_nodes - 2)
+            t = np.clip(pos - i0, 0.0, 1.0)
+            rows = np.arange(f)
+            w_rail = (1 - t) * fr.rail_deflection_m[rows, i0] + t * fr.rail_deflection_m[rows, i0 + 1]
+            contact = np.stack([xw, np.zeros(f), -k * w_rail], axis=1)
+            rec.send_columns(f"world/contact_{w}", indexes=index, columns=rr.Points3D.columns(positions=contact))
+            force = fr.contact_normal_force_n[:, w] * self.settings.force_scale_m_per_n
+            vectors = np.stack([np.zeros(f), np.zeros(f), force], axis=1)
+            rec.send_columns(f"world/force_{w}", indexes=index,
+                             columns=rr.Arrows3D.columns(origins=contact, vectors=vectors))
+            # Bogie and body: their dynamic displacement from the first frame (static equilibrium).
+            zc_body = r0 + BODY_ABOVE_AXLE_M - k * (u[:, 0] - ref[w, 0])
+            zb = r0 + BOGIE_ABOVE_AXLE_M - k * (u[:, 1] - ref[w, 1])
+            rec.send_columns(f"world/bogie_{w}", indexes=index,
+                             columns=rr.Boxes3D.columns(centers=np.stack([xw, np.zeros(f), zb], axis=1)))
+            rec.send_columns(f"world/car_body_{w}", indexes=index,
+                             columns=rr.Boxes3D.columns(centers=np.stack([xw, np.zeros(f), zc_body], axis=1)))
+            # Two springs: axle to bogie bottom, bogie top to body bottom.
+            y = np.zeros(f)
+            springs = np.stack([
+                np.stack([np.stack([xw, y, zw], 1), np.stack([xw, y, zb - BOGIE_HALF_M[2]], 1)], 1),
+                np.stack([np.stack([xw, y, zb + BOGIE_HALF_M[2]], 1),
+                          np.stack([xw, y, zc_body - BODY_HALF_M[2]], 1)], 1),
+            ], axis=1)  # (f, 2 strips, 2 points, 3)
+            rec.send_columns(f"world/suspension_{w}", indexes=index,
+                             columns=rr.LineStrips3D.columns(strips=springs.reshape(-1, 2, 3)).partition(
+                                 np.full(f, 2)))
+        self.frames_logged += f
+        return f
+
+    def log_series(self, se: Series) -> None:
+        if not self.settings.plots or len(se) == 0:
+            return
+        rec, g = self.rec, self.geometry
+        index = [rr.TimeColumn(TIMELINE, duration=se.time_s)]
+
+        def send(path: str, values: np.ndarray) -> None:
+            rec.send_columns(path, indexes=index, columns=rr.Scalars.columns(scalars=np.asarray(values, float)))
+
+        for w in range(g.n_wheels):
+            send(f"plots/contact_force/wheel_{w}", se.contact_normal_force_n[:, w] / 1e3)
+            send(f"plots/penetration/wheel_{w}", se.penetration_m[:, w] * 1e3)
+            send(f"plots/rail_deflection/wheel_{w}", se.rail_deflection_m[:, w] * 1e3)
+        for j, n in enumerate(g.observed_sleepers):
+            send(f"plots/sleeper_acceleration/sleeper_{n}", se.sleeper_acceleration_m_s2[:, j])
+            for layer in range(3):
+                send(f"plots/soil_acceleration/sleeper_{n}_layer_{layer + 1}", se.soil_acceleration_m_s2[:, j, layer])
+        self.samples_logged += len(se)
+
+    def close(self) -> None:
+        self.rec.flush()
+        self.rec.disconnect()
+
+
+# --- reading .rrd files back and taking pictures -------------------------------------------------
+
+def rrd_entity_rows(path: Path) -> dict[str, int]:
+    """Number of temporal rows per entity path in an .rrd (for tests and `snapshot`)."""
+    from rerun.chunk import RrdReader
+
+    rows: dict[str, int] = {}
+    reader = RrdReader(str(path))
+    for chunk in reader.store().stream().to_chunks():
+        if chunk.is_static:
+            rows.setdefault(chunk.entity_path, 0)
+            continue
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    return rows
+
+
+def free_port(bind: str = "127.0.0.1") -> int:
+    import socket
+
+    with socket.socket() as s:
+        s.bind((bind, 0))
+        return int(s.getsockname()[1])
+
+
+class Viewer:
+    """A rerun viewer process we start (and stop) ourselves, so it binds where we say.
+
+    `rerun` binds 0.0.0.0 unless told otherwise; here the default is 127.0.0.1. Headless viewers
+    render with whatever Vulkan is present (Debian's mesa-vulkan-drivers gives llvmpipe)."""
+
+    def __init__(self, *, headless: bool, port: int | None = None, bind: str = "127.0.0.1",
+                 window_size: tuple[int, int] = (1280, 720), timeout_s: float = 30.0):
+        import os
+        import socket
+        import subprocess
+        import time
+
+        exe = _rerun_executable()
+        if exe is None:
+            raise RuntimeError("the rerun viewer executable is not installed (pip install rerun-sdk==0.41.*)")
+        self.port = port or free_port(bind)
+        self.bind = bind
+        args = [exe, "--port", str(self.port), "--bind", bind, "--hide-welcome-screen",
+                "--window-size", f"{window_size[0]}x{window_size[1]}"]
+        if headless:
+            args.append("--headless")
+        env = dict(os.environ, RERUN_APP_ONLY="true")
+        env.setdefault("XDG_RUNTIME_DIR", "/tmp")
+        self.process = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                        stderr=subprocess.PIPE if headless else None,
+                                        start_new_session=not headless)
+        host = "127.0.0.1" if bind in ("0.0.0.0", "::") else bind
+        self.url = f"rerun+http://{host}:{self.port}/proxy"
+        deadline = time.monotonic() + timeout_s
+        while True:
+            if self.process.poll() is not None:
+                err = self.process.stderr.read().decode(errors="replace")[-2000:] if self.process.stderr else ""
+                raise RuntimeError(f"the rerun viewer exited with code {self.process.returncode}: {err.strip()}")
+            try:
+                with socket.create_connection((host, self.port), timeout=0.5):
+                    break
+            except OSError:
+                if time.monotonic() > deadline:
+                    self.stop()
+                    raise RuntimeError(f"the rerun viewer did not listen on {host}:{self.port} within {timeout_s} s")
+                time.sleep(0.1)
+        self._client = None
+
+    @property
+    def client(self):
+        if self._client is None:
+            from rerun.experimental import ViewerClient
+
+            self._client = ViewerClient(self.url)
+        return self._client
+
+    def stop(self) -> None:
+        if self.process.poll() is None:
+            self.process.terminate()
+            try:
+                self.process.wait(timeout=5)
+            except Exception:
+                self.process.kill()
+                self.process.wait(timeout=5)
+        if self.process.stderr:
+            self.process.stderr.close()
+
+    def __enter__(self) -> "Viewer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+
+def screenshots(rrd_path: Path, times_s: Sequence[float], out_dir: Path, *,
+                window_size: tuple[int, int] = (1280, 720), view_name: str = "track",
+                whole_window: bool = False) -> list[Path]:
+    """PNG pictures of the 3D view of `rrd_path` at sim times `times_s`, rendered headless.
+
+    One headless viewer opens the file once; for each time it moves the time cursor (paused) and
+    saves a screenshot of the 3D view (or of the whole window)."""
+    import time
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    with Viewer(headless=True, window_size=window_size) as viewer:
+        client = viewer.client
+        result = client.open(str(Path(rrd_path).resolve()))
+        deadline = time.monotonic() + 30
+        while True:
+            state = client.get_state()
+            if not state.loading and any(v.name == view_name for v in state.views):
+                break
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"{rrd_path}: the viewer did not load it (still loading: {state.loading})")
+            time.sleep(0.1)
+        store = result.store_ids[0] if result.store_ids else None
+        view_id = next(v.view_id for v in state.views if v.name == view_name)
+        for t in times_s:
+            client.set_time(TIMELINE, duration=float(t), play_state="paused", recording=store)
+            path = (out_dir / f"scene_t{float(t):.6f}s.png").resolve()
+            client.save_screenshot(str(path), view_id=None if whole_window else view_id)
+            written.append(path)
+    return written
+
+
+def rrd_time_range(path: Path) -> tuple[float, float] | None:
+    """First and last sim_time (s) of the temporal data in an .rrd."""
+    from rerun.chunk import RrdReader
+
+    lo, hi = math.inf, -math.inf
+    for chunk in RrdReader(str(path)).store().stream().to_chunks():
+        if chunk.is_static or TIMELINE not in chunk.timeline_names:
+            continue
+        col = chunk.to_record_batch().column(TIMELINE)
+        vals = np.asarray(col.cast("int64").to_numpy(zero_copy_only=False))
+        if vals.size:
+            lo, hi = min(lo, vals.min() * 1e-9), max(hi, vals.max() * 1e-9)
+    return None if lo > hi else (lo, hi)

@@ -1,0 +1,135 @@
+"""The .rrd that `railsim simulate --rrd` writes: valid, the expected entities, one row per frame."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from railsim_node.sim import Simulation
+from railsim_node.viz import scene
+from railsim_node.viz.rerun_sink import RerunSink, parse_modes
+
+RERUN = str(Path(sys.executable).parent / "rerun")
+
+FRAME_ENTITIES = ["/world/rail", "/world/sleepers", "/world/soil/layer_1", "/world/soil/layer_2",
+                  "/world/soil/layer_3", "/world/wheel_0", "/world/contact_0", "/world/force_0",
+                  "/world/bogie_0", "/world/car_body_0", "/world/suspension_0"]
+STATIC_ENTITIES = ["/world", "/world/wheel_0/outline", "/world/wheel_0/spokes"]
+
+
+def verify(path: Path) -> None:
+    out = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+
+
+def test_rrd_verifies(short_run):
+    verify(short_run[0])
+
+
+def test_entities_and_frame_counts(short_run):
+    path, block, sim = short_run
+    rows = scene.rrd_entity_rows(path)
+    n_frames = len(block.fields)
+    # 2 kHz snapshots over 0.1 s
+    assert sim.field_rate_hz == pytest.approx(2000.0)
+    assert n_frames == pytest.approx(0.1 * sim.field_rate_hz, abs=1)
+    for e in FRAME_ENTITIES:
+        assert rows.get(e) == n_frames, e
+    for e in STATIC_ENTITIES:
+        assert e in rows, e
+    n = sim.observed_sleepers[0]
+    for e in ["/plots/contact_force/wheel_0", "/plots/penetration/wheel_0", "/plots/rail_deflection/wheel_0",
+              f"/plots/sleeper_acceleration/sleeper_{n}", f"/plots/soil_acceleration/sleeper_{n}_layer_3"]:
+        assert rows.get(e) == len(block), e
+    lo, hi = scene.rrd_time_range(path)
+    assert lo == pytest.approx(block.time_s[0]) and hi == pytest.approx(block.time_s[-1])
+
+
+def _column(path: Path, entity: str, component: str) -> tuple[np.ndarray, list]:
+    from rerun.chunk import RrdReader
+
+    times, values = [], []
+    for chunk in RrdReader(str(path)).store().stream().to_chunks():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        if component not in rb.schema.names:
+            continue
+        times.append(rb.column("sim_time").cast("int64").to_numpy())
+        values += rb.column(component).to_pylist()
+    t = np.concatenate(times) * 1e-9
+    order = np.argsort(t, kind="stable")
+    return t[order], [values[i] for i in order]
+
+
+def test_frames_carry_the_snapshots(short_run):
+    """The rail strip is the field's deflection (scaled, z up); the wheel turns by its angle."""
+    path, block, _ = short_run
+    f = block.fields
+    k = scene.SceneSettings().scale
+    t, strips = _column(path, "/world/rail", "LineStrips3D:strips")
+    np.testing.assert_allclose(t, f.time_s, atol=1e-9)
+    i = int(np.argmax(f.contact_normal_force_n[:, 0]))  # the impact frame
+    pts = np.asarray(strips[i][0])
+    np.testing.assert_allclose(pts[:, 2], -k * f.rail_deflection_m[i], rtol=1e-5, atol=1e-6)
+    np.testing.assert_allclose(pts[:, 0], f.window_origin_m[i] + np.arange(pts.shape[0]) * f.node_spacing_m,
+                               atol=1e-5)
+    _, quats = _column(path, "/world/wheel_0", "Transform3D:quaternion")
+    q = np.asarray([qq[0] for qq in quats])
+    angle = 2 * np.arctan2(q[:, 1], q[:, 3])
+    diff = np.angle(np.exp(1j * (angle - f.wheel_angle_rad[:, 0])))
+    assert np.abs(diff).max() < 1e-5
+
+
+def test_frame_every_decimates(short_scenario, run_sim, tmp_path):
+    path = tmp_path / "every3.rrd"
+    sim = Simulation(short_scenario)
+    block = run_sim(sim, [RerunSink(path, sim, settings=scene.SceneSettings(frame_every=3, plots=False))])
+    rows = scene.rrd_entity_rows(path)
+    assert rows["/world/rail"] == len(range(0, len(block.fields), 3))
+    assert not any(e.startswith("/plots/") for e in rows)
+    verify(path)
+
+
+def test_no_wall_clock_in_file(short_run):
+    """Deterministic content: only the sim_time timeline (no log_time / log_tick)."""
+    from rerun.chunk import RrdReader
+
+    names = set()
+    for chunk in RrdReader(str(short_run[0])).store().stream().to_chunks():
+        names.update(chunk.timeline_names)
+    assert names == {"sim_time"}
+
+
+def test_modes_parse_and_save(short_scenario, tmp_path):
+    assert parse_modes("off") == set()
+    assert parse_modes("spawn,save") == {"spawn", "save"}
+    assert parse_modes("save+serve") == {"save", "serve"}
+    with pytest.raises(ValueError, match="allowed"):
+        parse_modes("screen")
+    with pytest.raises(ValueError):
+        parse_modes("off,save")
+    sim = Simulation(short_scenario)
+    assert RerunSink.for_mode("off", sim) is None
+    sink = RerunSink.for_mode("save", sim, recordings_dir=tmp_path / "recordings")
+    block = sim.step(500)
+    sink.write(block)
+    sink.close()
+    assert sink.path.parent == tmp_path / "recordings" and sink.path.suffix == ".rrd"
+    verify(sink.path)
+
+
+def test_serve_listens_on_localhost(short_scenario, tmp_path):
+    sim = Simulation(short_scenario)
+    port = scene.free_port()
+    sink = RerunSink.for_mode("serve,save", sim, path=tmp_path / "s.rrd", port=port)
+    try:
+        assert "127.0.0.1" in sink.server_uri and str(port) in sink.server_uri
+        sink.write(sim.step(200))
+    finally:
+        sink.close()
+    verify(tmp_path / "s.rrd")
