@@ -1,0 +1,124 @@
+"""The node's parameters: names, descriptions, ranges, and how they map onto the scenario.
+
+Physical parameters default to the scenario file's values (after `scenario_set`), so
+`ros2 param get /railsim_node speed_kmh` shows what the simulation runs with. They map onto
+scenario keys (`SCENARIO_KEYS`) and are checked by the core (railsim_node.sim.ParameterError
+names the key and its allowed range)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import yaml
+
+from ..sim import ParameterError, load_scenario
+from ..sim.params import to_dict
+
+# parameter -> (scenario key, value kind: float | yaml, range [lo, hi] or None, description)
+SCENARIO_KEYS: dict[str, tuple[str, str, tuple[float, float] | None, str]] = {
+    "speed_kmh": ("vehicle.speed_kmh", "float", (0.0, 500.0), "train speed, km/h, (0, 500]"),
+    "flats": ("wheel.flats", "yaml", None,
+              "wheel flats as a YAML list, e.g. '[{length_m: 0.1, angle_deg: 0.0, shape: sharp}]'; '[]' = round wheel"),
+    "irregularities": ("track.irregularities", "yaml", None,
+                       "rail surface defects as a YAML list, e.g. "
+                       "'[{type: dip, position_m: 3.0, length_m: 0.3, depth_m: 1.0e-3}]'"),
+    "car_body_mass_kg": ("vehicle.car_body_mass_kg", "float", (0.0, 1e5),
+                         "1/8 car body mass, kg: sets the static wheel load"),
+    "contact_mass_kg": ("vehicle.contact_mass_kg", "float", (0.0, 1e4),
+                        "contact mass m_bg1 under the wheel spring, kg (0 = wheelset in contact)"),
+    "dt_s": ("solver.dt_s", "float", (1e-8, 1e-3), "solver time step, s (paper: 1e-6)"),
+    "duration_s": ("solver.duration_s", "float", (0.0, 1e7), "simulated time to run, s; 0 = until stopped"),
+    "output_rate_hz": ("output.rate_hz", "float", (1.0, 1e8), "sample rate of the sample topics, Hz (sim time)"),
+    "field_rate_hz": ("output.field_rate_hz", "float", (0.0, 1e8),
+                      "rate of whole-track snapshots (rail/sleeper profile, markers), Hz; 0 = none"),
+}
+
+# Parameters that only take effect when the Simulation is rebuilt (at the next reset).
+REBUILD = set(SCENARIO_KEYS) - {"duration_s"}
+
+STARTUP_ONLY = {"scenario_file", "scenario_set", "topic_map", "record_path", "record_topics",
+                "record_compression", "record_split_size_mb", "record_split_duration_s",
+                "record_flush_interval_s", "rerun", "rerun_path", "rerun_url"}
+
+DEFAULT_RECORD_PATH = "recordings/{scenario}-{utc}.mcap"
+
+
+@dataclass(frozen=True)
+class NodeSetting:
+    name: str
+    default: object
+    description: str
+    range: tuple[float, float] | None = None
+    integer: bool = False
+
+
+NODE_SETTINGS = [
+    NodeSetting("scenario_file", "", "scenario YAML (msgs_config/scenarios/*.yaml); '' = the paper's case (start-up only)"),
+    NodeSetting("scenario_set", "", "extra scenario overrides KEY=VALUE separated by ';', e.g. "
+                                    "'solver.newton_tol_m=1e-10; track.window_sleepers=40' (start-up only)"),
+    NodeSetting("real_time_factor", 1.0, "simulated seconds per wall second; 0 = as fast as possible", (0.0, 1e4)),
+    NodeSetting("chunk_period_s", 0.1, "wall period of one stepping chunk, s (messages go out in per-chunk batches)",
+                (0.01, 0.5)),
+    NodeSetting("exit_on_done", True, "exit (code 0) when duration_s is reached; false: stay up, paused"),
+    NodeSetting("topic_map", "", "topic map YAML; '' = msgs_config/topics.yaml (start-up only)"),
+    NodeSetting("record_path", DEFAULT_RECORD_PATH,
+                "MCAP recording of every published topic; {scenario} and {utc} are filled in; "
+                "'' = no recording (start-up only)"),
+    NodeSetting("record_topics", "", "comma-separated topics to record; '' = all (start-up only)"),
+    NodeSetting("record_compression", "zstd", "zstd | lz4 | none (start-up only)"),
+    NodeSetting("record_split_size_mb", 0.0, "start a new file after this many MB; 0 = never", (0.0, 1e6)),
+    NodeSetting("record_split_duration_s", 0.0, "start a new file after this much sim time, s; 0 = never", (0.0, 1e7)),
+    NodeSetting("record_flush_interval_s", 1.0,
+                "sim time between flushed chunks, s (bounds the loss after a crash)", (0.001, 1e4)),
+    NodeSetting("rerun", "off", "rerun 3D view: off | save | spawn | connect | serve, combined with ',' "
+                                "(e.g. 'spawn,save') (start-up only)"),
+    NodeSetting("rerun_path", "", "the .rrd file for rerun=save; '' = recordings/<scenario>-<utc>.rrd"),
+    NodeSetting("rerun_url", "", "viewer URL for rerun=connect; '' = rerun+http://127.0.0.1:9876/proxy"),
+]
+
+
+def split_set(text: str) -> list[str]:
+    return [p.strip() for p in str(text).split(";") if p.strip()]
+
+
+def scenario_defaults(scenario) -> dict[str, object]:
+    """Values of the physical parameters in a scenario (as parameter values)."""
+    data = to_dict(scenario)
+    out = {}
+    for name, (key, kind, _, _) in SCENARIO_KEYS.items():
+        node = data
+        for part in key.split("."):
+            node = node[part]
+        out[name] = float(node) if kind == "float" else yaml.safe_dump(node, default_flow_style=True,
+                                                                        width=10**6).strip()
+    return out
+
+
+def check_value(name: str, value) -> None:
+    """Type and range of a physical parameter (rclpy checks doubles; ints slip past it)."""
+    key, kind, rng, _ = SCENARIO_KEYS[name]
+    if kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise ParameterError(f"parameter {name}: {value!r} must be a number")
+        if rng and not rng[0] <= value <= rng[1]:
+            raise ParameterError(f"parameter {name}: {value!r} out of range [{rng[0]:g}, {rng[1]:g}]")
+    elif not isinstance(value, str):
+        raise ParameterError(f"parameter {name}: {value!r} must be a YAML string")
+
+
+def build_scenario(scenario_file: str, scenario_set: str, values: dict[str, object]):
+    """The Scenario the node runs: file, then scenario_set, then the physical parameters."""
+    overrides = split_set(scenario_set)
+    for name, value in values.items():
+        check_value(name, value)
+        key, kind, _, _ = SCENARIO_KEYS[name]
+        if kind == "float":
+            overrides.append(f"{key}={float(value)!r}")
+        else:
+            try:
+                yaml.safe_load(value)
+            except yaml.YAMLError:
+                raise ParameterError(f"parameter {name}: {value!r} is not valid YAML") from None
+            overrides.append(f"{key}={value}")
+    return load_scenario(scenario_file or None, overrides)
