@@ -11,6 +11,8 @@ from .sim.params import ParameterError
 
 COMMANDS = [
     "railsim_node.commands.simulate",
+    "railsim_node.commands.replay",
+    "railsim_node.commands.recover",
 ]
 
 

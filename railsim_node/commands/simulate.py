@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-from ..sim import Simulation, SimulationError, load_scenario
+from ..sim import ParameterError, Simulation, SimulationError, load_scenario
 from ..sinks import Sink
 
 CHUNK_STEPS = 20000
@@ -16,6 +16,8 @@ CHUNK_STEPS = 20000
 def register(sub) -> None:
     p = sub.add_parser("simulate", help="run a scenario offline (the paper's case by default)")
     p.add_argument("--scenario", type=Path, help="scenario YAML (default: msgs_config/scenarios/paper_2014.yaml)")
+    p.add_argument("--from-recording", type=Path, metavar="FILE.mcap",
+                   help="rerun the scenario stored in a railsim recording (--set still applies)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override one scenario value, e.g. vehicle.speed_kmh=80 or 'wheel.flats=[]'")
     p.add_argument("--summary", type=Path, help="write the run's summary figures as JSON")
@@ -57,6 +59,11 @@ class _Progress:
 
 
 def scenario_from_args(args):
+    if getattr(args, "from_recording", None):
+        if args.scenario:
+            raise ParameterError("--scenario and --from-recording: give one of them")
+        from ..recording.reader import scenario_from_recording
+        return scenario_from_recording(args.from_recording, args.overrides)
     return load_scenario(args.scenario, args.overrides)
 
 

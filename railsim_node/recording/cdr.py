@@ -1,0 +1,233 @@
+"""The exact CDR bytes a subscriber receives, from `rclpy.serialization.serialize_message`.
+
+`serialize_message` (rmw_fastrtps `rmw_serialize`) returns a buffer of the *estimated* size with
+alignment padding left uninitialised; the bytes on the wire (what a subscriber and rosbag2 get)
+are exactly as long as the content with zero padding. `wire_bytes(type_name, data)` walks the
+CDR layout (XCDR1, little endian, alignment relative to the byte after the 4-byte encapsulation
+header) from the .msg definition, cuts the buffer to the content and zeroes the padding, so our
+recordings are byte-identical to a live subscription and deterministic.
+
+Fixed-layout nested types without internal padding (Point, Vector3, Quaternion, Time, ...) are
+handled as one block, so long sequences of them cost one slice."""
+
+from __future__ import annotations
+
+import functools
+import re
+import struct
+
+from . import schemas
+
+_SIZES = {"bool": 1, "byte": 1, "char": 1, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2,
+          "int32": 4, "uint32": 4, "float32": 4, "int64": 8, "uint64": 8, "float64": 8}
+_U32 = struct.Struct("<I").unpack_from
+HEADER = 4
+_CONSTANT = re.compile(r"\S+\s+\w+\s*=")
+
+
+class CdrError(ValueError):
+    """Bytes that do not match the message layout."""
+
+
+def _parse_fields(pkg: str, text: str):
+    """[(base type, array: None | int N | -1 for a sequence)] of the non-constant fields."""
+    out = []
+    for raw in text.splitlines():
+        line = raw.split("#", 1)[0].strip()
+        if not line:
+            continue
+        if _CONSTANT.match(line):
+            continue  # constant NAME=value
+        ftype = line.split()[0]
+        arr = None
+        if ftype.endswith("]"):
+            ftype, _, spec = ftype[:-1].partition("[")
+            arr = -1 if spec == "" or spec.startswith("<=") else int(spec)
+        ftype = ftype.split("<=")[0]  # bounded string
+        if ftype in _SIZES or ftype in ("string", "wstring"):
+            base = ftype
+        elif ftype == "Header":
+            base = "std_msgs/msg/Header"
+        elif "/" in ftype:
+            p, n = schemas.split_type(ftype)
+            base = f"{p}/msg/{n}"
+        else:
+            base = f"{pkg}/msg/{ftype}"
+        out.append((base, arr))
+    return out
+
+
+class _Plan:
+    """Compiled layout of one type: ops walked by `walk`; `dense` = fixed size, no padding."""
+
+    def __init__(self, type_name: str):
+        pkg, name = schemas.split_type(type_name)
+        self.ops = []
+        self.align = 1
+        fixed = True
+        offset = 0  # layout when started at an address aligned to self.align (for dense check)
+        padded = False
+        for base, arr in _parse_fields(pkg, schemas.message_text(pkg, name)):
+            if base == "wstring":
+                raise CdrError(f"{type_name}: wstring fields are not supported")
+            if base in _SIZES:
+                size = _SIZES[base]
+                self.ops.append(("prim", size, arr))
+                a = size
+                if arr == -1:
+                    fixed = False
+                else:
+                    if offset % a:
+                        padded = True
+                        offset += a - offset % a
+                    offset += size * (1 if arr is None else arr)
+                self.align = max(self.align, a if arr != -1 else 4)
+            elif base == "string":
+                self.ops.append(("string", 0, arr))
+                fixed = False
+                self.align = max(self.align, 4)
+            else:
+                sub = plan(base)
+                self.ops.append(("nested", sub, arr))
+                self.align = max(self.align, sub.align if arr != -1 else max(4, sub.align))
+                if arr == -1 or not sub.dense:
+                    fixed = False
+                else:
+                    if offset % sub.align:
+                        padded = True
+                        offset += sub.align - offset % sub.align
+                    offset += sub.size * (1 if arr is None else arr)
+        self.size = offset
+        self.dense = fixed and not padded and (offset % self.align == 0) and offset > 0
+
+
+@functools.lru_cache(maxsize=None)
+def plan(type_name: str) -> _Plan:
+    return _Plan(type_name)
+
+
+def _dynamic_reads(p: _Plan) -> float:
+    """How many length fields a value of p holds (inf: unbounded)."""
+    n = 0.0
+    for kind, arg, arr in p.ops:
+        if kind == "prim":
+            n += 1 if arr == -1 else 0
+        elif kind == "string":
+            n += float("inf") if arr == -1 else (1 if arr is None else arr)
+        elif arr == -1:
+            n += 1 if arg.dense else float("inf")
+        else:
+            n += _dynamic_reads(arg) * (1 if arr is None else arr)
+    return n
+
+
+def _align(pos: int, a: int, pads: list) -> int:
+    r = pos % a
+    if r:
+        pads.append((pos, pos + a - r))
+        return pos + a - r
+    return pos
+
+
+def _walk(p: _Plan, buf, pos: int, pads: list, _u32=_U32) -> int:
+    """Walk one value of plan p at payload offset pos; append padding ranges; return new pos."""
+    for kind, arg, arr in p.ops:
+        if kind == "prim":
+            a = arg
+            if arr is None or arr > 0:
+                pos = _align(pos, a, pads)
+                pos += a * (1 if arr is None else arr)
+            else:  # sequence
+                pos = _align(pos, 4, pads)
+                n = _u32(buf, HEADER + pos)[0]
+                pos += 4
+                if n:
+                    pos = _align(pos, a, pads)
+                    pos += a * n
+        elif kind == "string":
+            count = 1 if arr is None else arr
+            if arr == -1:
+                pos = _align(pos, 4, pads)
+                count = _u32(buf, HEADER + pos)[0]
+                pos += 4
+            for _ in range(count):
+                pos = _align(pos, 4, pads)
+                pos += 4 + _u32(buf, HEADER + pos)[0]
+        else:  # nested
+            sub = arg
+            if arr == -1:
+                pos = _align(pos, 4, pads)
+                count = _u32(buf, HEADER + pos)[0]
+                pos += 4
+            else:
+                count = 1 if arr is None else arr
+            if count == 0:
+                continue
+            if sub.dense:
+                pos = _align(pos, sub.align, pads)
+                pos += sub.size * count
+            else:
+                for _ in range(count):
+                    pos = _walk(sub, buf, pos, pads, _u32)
+    return pos
+
+
+class _OneKey:
+    """For types with at most one length field (most stamped types: the frame_id): the layout
+    depends only on that value, so it is walked once per value and cached."""
+
+    def __init__(self, p: _Plan):
+        reads: list[int] = []
+
+        def probe(buf, off):
+            reads.append(off)
+            return (0,)
+        _walk(p, bytes(1 << 16), 0, [], probe)
+        self.offset = reads[0] if reads else None
+        self.cache: dict[int, tuple[int, list]] = {}
+
+
+@functools.lru_cache(maxsize=None)
+def _one_key(type_name: str) -> _OneKey | None:
+    p = plan(type_name)
+    return _OneKey(p) if _dynamic_reads(p) <= 1 else None
+
+
+def _layout(type_name: str, data) -> tuple[int, list]:
+    ok = _one_key(type_name)
+    if ok is not None:
+        key = _U32(data, ok.offset)[0] if ok.offset is not None else 0
+        hit = ok.cache.get(key)
+        if hit is not None:
+            return hit
+    pads: list = []
+    end = HEADER + _walk(plan(type_name), data, 0, pads)
+    if ok is not None and len(ok.cache) < 256:
+        ok.cache[key] = (end, pads)
+    return end, pads
+
+
+def wire_bytes(type_name: str, data) -> bytes:
+    """`data` (from serialize_message) cut to its content, padding zeroed."""
+    try:
+        end, pads = _layout(type_name, data)
+    except struct.error:
+        raise CdrError(f"{type_name}: serialized data shorter than its layout") from None
+    if end > len(data):
+        raise CdrError(f"{type_name}: serialized data shorter than its layout ({len(data)} < {end} bytes)")
+    if not pads and end == len(data):
+        return bytes(data)
+    out = bytearray(memoryview(data)[:end])
+    for s, e in pads:
+        out[HEADER + s:HEADER + e] = bytes(e - s)
+    return bytes(out)
+
+
+def serializer(type_name: str):
+    """A function msg -> exact wire bytes for messages of `type_name`."""
+    from rclpy.serialization import serialize_message
+    plan(type_name)  # compile now (and fail now for unsupported types)
+
+    def serialize(msg) -> bytes:
+        return wire_bytes(type_name, serialize_message(msg))
+    return serialize
