@@ -16,7 +16,10 @@ rail:                                   # R65
 track:
   sleeper_spacing_m: 0.5435             # L_p
   elements_per_bay: 10
-  window_sleepers: 60                   # open: length of the moving track window
+  window_sleepers: 40                   # open: length of the moving track window (docs/validation.md)
+  reduction: craig_bampton              # open: bays away from the wheel reduced (none = full FE everywhere)
+  full_bays: 2                          # full-FE bays on each side of the wheel's bay
+  bay_modes: 2                          # fixed-interface modes kept per reduced bay
   sleeper_mass_kg: 265.0                # m_sl
   pad:
     stiffness_n_m: 140.0e6              # k_pad

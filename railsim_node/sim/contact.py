@@ -7,12 +7,12 @@ with u_c the displacement of the body in contact (down positive), w_rail the rai
 positive, from the beam's shape functions), z_rail the rail surface height (irregularities and the
 initial shape, up positive) and e the height of the wheel's tread above its lowest round-wheel
 point, from the truncated Fourier series R(phi). Each section carries a Winkler load
-    f_i = c_w ds delta_i (1 + D ddelta_i/dt) + c_d ddelta_i/dt,   f_i >= 0 (no tension),
+    f_i = c_w ds delta_i (1 + D ddelta_i/dt),   f_i >= 0 (no tension),
 with c_w = 3 K_H / (4 sqrt(2 R)) so that on a round wheel the sections sum exactly to Hertz's
 F = K_H delta^(3/2) (the force-approach law with exponent n = 3/2 of Tab. 1), while a flat gets the
-force its real gap shape gives. D = 3 (1 - e^2) / (4 delta_dot_max) is the Lankarani-Nikravesh
-hysteresis damping with Tab. 1's restitution e and maximal penetration velocity, and c_d spreads
-C_bg1 (Tab. 1's linear contact damping) over the static contact length.
+force its real gap shape gives. D (`hysteresis_factor`) holds the Lankarani-Nikravesh hysteresis
+damping with Tab. 1's restitution e and maximal penetration velocity, plus Tab. 1's linear contact
+damping C_bg1 in the same continuous form.
 
 Tangential force. The wheel spins with its own angular velocity omega (polar inertia J per wheel,
 no drive or brake torque); creepage xi = (V - omega r_c) / V at the contact radius r_c gives the
@@ -72,21 +72,15 @@ def winkler_coefficient(wheel: WheelParams, rail: RailParams) -> float:
     return 3.0 * hertz_constant(wheel, rail) / (4.0 * math.sqrt(2.0 * wheel.radius_m))
 
 
-def static_contact_half_length_m(load_n: float, wheel: WheelParams, rail: RailParams) -> float:
-    """Half-length of the loaded sections (Winkler model) under a static load on a round wheel."""
-    delta = (load_n / hertz_constant(wheel, rail)) ** (2.0 / 3.0)
-    return math.sqrt(2.0 * wheel.radius_m * delta)
+def hysteresis_factor(contact: ContactParams, static_load_n: float) -> float:
+    """D [s/m] in f = c_w ds delta (1 + D ddelta/dt): restitution damping plus C_bg1.
 
-
-def section_damping_coefficient(contact: ContactParams, load_n: float, wheel: WheelParams,
-                                rail: RailParams) -> float:
-    """C_bg1 spread over the sections of the static contact length [N s/m per section]."""
-    length = 2.0 * static_contact_half_length_m(load_n, wheel, rail)
-    return contact.linear_damping_n_s_m * contact.section_length_m / length
-
-
-def hysteresis_factor(contact: ContactParams) -> float:
-    return 3.0 * (1.0 - contact.restitution**2) / (4.0 * contact.max_penetration_velocity_m_s)
+    3 (1 - e^2) / (4 delta_dot_max) is Lankarani & Nikravesh's hysteresis damping; C_bg1 / W adds
+    Tab. 1's linear contact damping in Hunt-Crossley form, so that at the static contact (total
+    elastic force W) it gives exactly C_bg1 ddelta/dt, while the force stays continuous (zero at
+    zero penetration) instead of jumping when a section touches down."""
+    restitution = 3.0 * (1.0 - contact.restitution**2) / (4.0 * contact.max_penetration_velocity_m_s)
+    return restitution + contact.linear_damping_n_s_m / static_load_n
 
 
 def creep_force_n(normal_force_n, creepage, friction_coefficient, creep_saturation):
@@ -95,7 +89,7 @@ def creep_force_n(normal_force_n, creepage, friction_coefficient, creep_saturati
 
 # --- kernels ----------------------------------------------------------------------------------
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def table_radius(table, radius, phi):
     pos = (phi % (2.0 * math.pi)) * (TABLE_SIZE / (2.0 * math.pi))
     i = int(pos)
@@ -105,7 +99,7 @@ def table_radius(table, radius, phi):
     return radius + (1.0 - frac) * table[i] + frac * table[i + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def tread_height(table, radius, theta, s):
     """Height e(s) of the tread above the round wheel's lowest point, at horizontal offset s.
 

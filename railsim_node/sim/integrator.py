@@ -32,6 +32,7 @@ G_PEAK_SLEEPER_A, G_PEAK_SLEEPER_A_T, G_NEWTON_TOTAL, G_NEWTON_MAX, G_FIELDS = r
 
 STATUS_OK, STATUS_NEWTON_FAILED = 0, 1
 MAX_LOCAL = 256
+CANDIDATE_GAP_M = 1e-3
 
 
 @njit(cache=True)
@@ -73,7 +74,7 @@ def lu_solve(lptr, lidx, lval, uptr, uidx, uval, udiag, perm_r, perm_c, b, work,
         x[i] = work[perm_c[i]]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def shape4(xi, h, phi, out):
     s = 1.0 / (1.0 + phi)
     out[0] = s * (2 * xi**3 - 3 * xi**2 - phi * xi + 1 + phi)
@@ -95,7 +96,7 @@ def rail_field_at(x, h, phi, rail_w, rail_t, field):
             + n[2] * field[rail_w[e + 1]] + n[3] * field[rail_t[e + 1]])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def surface_at(x_world, surf, surf_origin, surf_dx):
     pos = (x_world - surf_origin) / surf_dx
     i = int(math.floor(pos))
@@ -106,41 +107,76 @@ def surface_at(x_world, surf, surf_origin, surf_dx):
 
 
 @njit(cache=True)
-def prepare_local(wheel_x, wheel_theta, window_origin, sections, tables, radii, contact_dof,
-                  h, phi, rail_w, rail_t, surf, surf_origin, surf_dx,
-                  gap_r, gap_s, loc_of, loc_dofs, sec_elem, sec_n, sec_base, sec_tread, sec_loc):
-    """Build the local DOF set and each section's geometry for the wheel positions given.
+def prepare_local(ufree, wheel_x, wheel_theta, window_origin, sections, tread_floor, tables, radii,
+                  contact_dof, h, phi, rail_w, rail_t, surf, surf_origin, surf_dx, surf_max, gap_limit,
+                  gap_r, gap_s, loc_of, loc_dofs, sec_n, sec_base, sec_tread, sec_loc, cand,
+                  delta_free, cand_idx, n_cand):
+    """Contact geometry of the sections and the local DOF set, for the wheel positions given.
 
-    Returns the size of the local set. loc_of[dof] is the local index (set to -1 again by
-    `clear_local`). sec_loc[w, i, 0] is the local index of the contact DOF, [1..4] those of the
-    element's DOFs (-1: section off the rail)."""
+    A section is a candidate when its penetration under the displacements `ufree` (the free
+    response of the step) is above -gap_limit, more than wheel and rail can close within one step.
+    `tread_floor` (a round wheel of the series' largest radius; flats only remove material) grows
+    with the distance from the wheel centre, so the scan goes outwards from the centre and stops
+    where even that floor is out of reach; only the remaining sections get the exact tread
+    geometry. The local set holds each wheel's contact DOF, the DOFs of the elements under
+    candidate sections and the hanging-sleeper pad DOFs; loc_of[dof] is the local index (reset by
+    `clear_local`). cand_idx[w, :n_cand[w]] lists the candidates. Returns the size of the set."""
     m = 0
-    n_el = rail_w.size - 1
+    n_sec = sections.size
     for w in range(wheel_x.size):
         cd = contact_dof[w]
         if loc_of[cd] < 0:
             loc_of[cd] = m
             loc_dofs[m] = cd
             m += 1
-        for i in range(sections.size):
-            x = wheel_x[w] + sections[i]
-            e = int(math.floor(x / h))
-            if e < 0 or e >= n_el:
-                sec_loc[w, i, 0] = -1
-                continue
-            sec_elem[w, i] = e
-            shape4(x / h - e, h, phi, sec_n[w, i])
-            sec_tread[w, i] = tread_height(tables[w], radii[w], wheel_theta[w], sections[i])
-            sec_base[w, i] = surface_at(window_origin + x, surf, surf_origin, surf_dx) - sec_tread[w, i]
-            sec_loc[w, i, 0] = loc_of[cd]
-            dofs4 = (rail_w[e], rail_t[e], rail_w[e + 1], rail_t[e + 1])
-            for k in range(4):
-                d = dofs4[k]
-                if loc_of[d] < 0:
-                    loc_of[d] = m
-                    loc_dofs[m] = d
-                    m += 1
-                sec_loc[w, i, k + 1] = loc_of[d]
+        for i in range(n_sec):
+            cand[w, i] = False
+            delta_free[w, i] = -1.0
+        # Reach of the wheel: how far the rail top can be above the round-wheel bottom anywhere in the zone.
+        lo = max(0, int(math.floor((wheel_x[w] + sections[0]) / h)))
+        hi = min(rail_w.size - 1, int(math.floor((wheel_x[w] + sections[n_sec - 1]) / h)) + 1)
+        w_min = 1e30
+        slope = 0.0
+        for node in range(lo, hi + 1):
+            w_min = min(w_min, ufree[rail_w[node]])
+            slope = max(slope, abs(ufree[rail_t[node]]))
+        reach = ufree[cd] - w_min + slope * h / 4.0 + surf_max + gap_limit
+        nc = 0
+        centre = n_sec // 2
+        for direction in (1, -1):
+            i = centre if direction == 1 else centre - 1
+            while 0 <= i < n_sec and tread_floor[w, i] <= reach:
+                x = wheel_x[w] + sections[i]
+                e = int(math.floor(x / h))
+                i += direction
+                if e < 0 or e >= rail_w.size - 1:
+                    continue
+                j = i - direction
+                shape4(x / h - e, h, phi, sec_n[w, j])
+                d0, d1, d2, d3 = rail_w[e], rail_t[e], rail_w[e + 1], rail_t[e + 1]
+                surface = surface_at(window_origin + x, surf, surf_origin, surf_dx)
+                gap0 = (ufree[cd] + surface - sec_n[w, j, 0] * ufree[d0] - sec_n[w, j, 1] * ufree[d1]
+                        - sec_n[w, j, 2] * ufree[d2] - sec_n[w, j, 3] * ufree[d3])
+                if gap0 - tread_floor[w, j] < -gap_limit:
+                    delta_free[w, j] = gap0 - tread_floor[w, j]
+                    continue
+                tread = tread_height(tables[w], radii[w], wheel_theta[w], sections[j])
+                sec_tread[w, j] = tread
+                sec_base[w, j] = surface - tread
+                delta_free[w, j] = gap0 - tread
+                if gap0 - tread < -gap_limit:
+                    continue
+                cand[w, j] = True
+                cand_idx[w, nc] = j
+                nc += 1
+                sec_loc[w, j, 0] = loc_of[cd]
+                for k, d in enumerate((d0, d1, d2, d3)):
+                    if loc_of[d] < 0:
+                        loc_of[d] = m
+                        loc_dofs[m] = d
+                        m += 1
+                    sec_loc[w, j, k + 1] = loc_of[d]
+        n_cand[w] = nc
     for g in range(gap_r.size):
         for d in (gap_r[g], gap_s[g]):
             if d >= 0 and loc_of[d] < 0:
@@ -157,25 +193,24 @@ def clear_local(m, loc_of, loc_dofs):
 
 
 @njit(cache=True)
-def local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand, wheel_par, dt, static,
+def local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand, wheel_par, dt, static,
                  gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn,
                  loc_of, phi_out, jac_out, delta_out, force_out):
     """Nonlinear forces phi(y) on the local DOFs and their derivative d phi / d y.
 
-    wheel_par[w] = (c_w ds, D, c_d). Velocities: backward difference of each section's
+    wheel_par[w] = (c_w ds, D). Velocities: backward difference of each section's
     penetration (sections move with the wheel); Newmark-consistent for the pads. `static`
     drops all rate terms. delta_out/force_out receive each section's penetration and force."""
     for j in range(m):
         phi_out[j] = 0.0
         for k in range(m):
             jac_out[j, k] = 0.0
-    n_w, n_sec = sec_base.shape
+    n_w = sec_base.shape[0]
     for w in range(n_w):
-        cwds, hyst, cdmp = wheel_par[w, 0], wheel_par[w, 1], wheel_par[w, 2]
-        for i in range(n_sec):
+        cwds, hyst = wheel_par[w, 0], wheel_par[w, 1]
+        for c in range(n_cand[w]):
+            i = cand_idx[w, c]
             force_out[w, i] = 0.0
-            if sec_loc[w, i, 0] < 0 or not cand[w, i]:
-                continue
             lc = sec_loc[w, i, 0]
             delta = y[lc] + sec_base[w, i]
             for k in range(4):
@@ -188,10 +223,10 @@ def local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand, wheel_par, dt
             else:
                 rate = (delta - delta_prev[w, i]) / dt
                 drate = 1.0 / dt
-            f = cwds * delta * (1.0 + hyst * rate) + cdmp * rate
+            f = cwds * delta * (1.0 + hyst * rate)
             if f <= 0.0:
                 continue
-            df = cwds * (1.0 + hyst * rate) + (cwds * delta * hyst + cdmp) * drate
+            df = cwds * (1.0 + hyst * rate) + cwds * delta * hyst * drate
             force_out[w, i] = f
             phi_out[lc] -= f
             jac_out[lc, lc] -= df
@@ -256,50 +291,73 @@ def dense_solve(a, b, m):
         b[k] = acc / a[k, k]
 
 
+@njit(cache=True, inline="always")
+def _residual(y, ystar, G, scale, phi, m, out):
+    """out = y - ystar - scale G phi; returns its largest magnitude [m]."""
+    worst = 0.0
+    for i in range(m):
+        acc = y[i] - ystar[i]
+        for j in range(m):
+            acc -= scale * G[i, j] * phi[j]
+        out[i] = acc
+        worst = max(worst, abs(acc))
+    return worst
+
+
 @njit(cache=True)
-def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, delta_prev, cand,
+def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand,
                  wheel_par, dt, static, gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn,
-                 loc_of, y, phi, jac, delta_out, force_out, resid, jmat):
-    """Solve y = ystar + scale G phi(y). Returns the iteration count, or -1 if not converged."""
+                 loc_of, y, phi, jac, delta_out, force_out, resid, jmat, ytry, step):
+    """Solve R(y) = y - ystar - scale G phi(y) = 0 (R in metres) by Newton-Raphson with a
+    backtracking line search, which keeps contact sections that switch on and off between
+    iterations from making the iteration cycle. Returns the iteration count, -1 if the residual
+    did not fall below tol within max_iter iterations."""
     for j in range(m):
         y[j] = ystar[j]
+    local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand, wheel_par, dt, static,
+                 gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn, loc_of,
+                 phi, jac, delta_out, force_out)
+    r0 = _residual(y, ystar, G, scale, phi, m, resid)
+    if r0 < tol:
+        return 0
     for it in range(1, max_iter + 1):
-        local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand, wheel_par, dt, static,
-                     gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn, loc_of,
-                     phi, jac, delta_out, force_out)
         for i in range(m):
-            acc = y[i] - ystar[i]
+            step[i] = -resid[i]
             for j in range(m):
-                acc -= scale * G[i, j] * phi[j]
-            resid[i] = -acc
-            for j in range(m):
-                s = 0.0
+                acc = 0.0
                 for k in range(m):
-                    s += G[i, k] * jac[k, j]
-                jmat[i, j] = (1.0 if i == j else 0.0) - scale * s
-        dense_solve(jmat, resid, m)
-        step = 0.0
-        for i in range(m):
-            y[i] += resid[i]
-            step = max(step, abs(resid[i]))
-        if step < tol:
-            local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand, wheel_par, dt, static,
+                    acc += G[i, k] * jac[k, j]
+                jmat[i, j] = (1.0 if i == j else 0.0) - scale * acc
+        dense_solve(jmat, step, m)
+        lam = 1.0
+        for _ in range(12):
+            for i in range(m):
+                ytry[i] = y[i] + lam * step[i]
+            local_forces(ytry, m, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand, wheel_par, dt, static,
                          gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn, loc_of,
                          phi, jac, delta_out, force_out)
+            r1 = _residual(ytry, ystar, G, scale, phi, m, resid)
+            if r1 <= (1.0 - 1e-4 * lam) * r0:
+                break
+            lam *= 0.5
+        for i in range(m):
+            y[i] = ytry[i]
+        r0 = r1
+        if r0 < tol:
             return it
     return -1
 
 
 @njit(cache=True)
 def run_steps(n_steps, step0, coef, tol, max_iter,
-              m_ptr, m_idx, m_val, c_ptr, c_idx, c_val, k_ptr, k_idx, k_val,
+              c_ptr, c_idx, c_val, k_ptr, k_idx, k_val,
               lptr, lidx, lval, uptr, uidx, uval, udiag, perm_r, perm_c,
               cols, col_slot, load,
               u, v, a, fnl,
               h, phi_shear, rail_w, rail_t, sleeper_dofs,
               wheel_x, wheel_theta, wheel_omega, speed, radii, tables, contact_dof, wheel_par,
-              spin_par, sections, delta_prev, window_origin, x_shift,
-              surf, surf_origin, surf_dx,
+              spin_par, sections, tread_floor, delta_prev, window_origin, x_shift,
+              surf, surf_origin, surf_dx, surf_max, gap_limit,
               gap_r, gap_s, gap_size, pad_k, pad_c,
               obs_dofs, out_every, field_dofs, field_every,
               out_t, out_wheel, out_vehicle, out_obs, out_iter, out_field_t, out_field_origin,
@@ -317,17 +375,22 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
     b = np.empty(n)
     p = np.empty(n)
     q = np.empty(n)
-    s = np.empty(n)
+    upred = np.empty(n)
+    vpred = np.empty(n)
+    beta_dt2 = 1.0 / c0
+    pred_a = dt * dt * 0.5 - beta_dt2
+    pred_v = dt * (1.0 - gamma)
     ustar = np.empty(n)
     work = np.empty(n)
     loc_of = np.full(n, -1, dtype=np.int64)
     loc_dofs = np.empty(MAX_LOCAL, dtype=np.int64)
-    sec_elem = np.empty((n_w, n_sec), dtype=np.int64)
     sec_n = np.empty((n_w, n_sec, 4))
     sec_base = np.empty((n_w, n_sec))
     sec_tread = np.empty((n_w, n_sec))
     sec_loc = np.empty((n_w, n_sec, 5), dtype=np.int64)
     cand = np.zeros((n_w, n_sec), dtype=np.bool_)
+    cand_idx = np.empty((n_w, n_sec), dtype=np.int64)
+    n_cand = np.zeros(n_w, dtype=np.int64)
     G = np.empty((MAX_LOCAL, MAX_LOCAL))
     ystar = np.empty(MAX_LOCAL)
     y = np.empty(MAX_LOCAL)
@@ -335,6 +398,8 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
     jac = np.empty((MAX_LOCAL, MAX_LOCAL))
     jmat = np.empty((MAX_LOCAL, MAX_LOCAL))
     resid = np.empty(MAX_LOCAL)
+    ytry = np.empty(MAX_LOCAL)
+    nstep = np.empty(MAX_LOCAL)
     delta_now = np.empty((n_w, n_sec))
     force_now = np.empty((n_w, n_sec))
     gap_dn = np.empty(gap_r.size)
@@ -353,49 +418,42 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
             return step, n_out, n_field, STATUS_OK
         gstep = step0 + step + 1
         t_new = gstep * dt
-        # Free response u* = K_eff^-1 b_n.
+        # Free response (acceleration form: only K and C products, no mass product):
+        # K_eff (u* - u~) = F - alpha f_n - K((1+alpha) u~ - alpha u_n) - C((1+alpha) v~ - alpha v_n)
         for i in range(n):
-            p[i] = c0 * u[i] + c2 * v[i] + c3 * a[i]
-            q[i] = scale * (c1 * u[i] + c4 * v[i] + c5 * a[i]) + alpha * v[i]
-            s[i] = alpha * u[i]
+            ut = u[i] + dt * v[i] + pred_a * a[i]
+            vt = v[i] + pred_v * a[i]
+            upred[i] = ut
+            vpred[i] = vt
+            p[i] = scale * ut - alpha * u[i]
+            q[i] = scale * vt - alpha * v[i]
             b[i] = load[i] - alpha * fnl[i]
-        csr_matvec_add(m_ptr, m_idx, m_val, p, b, 1.0)
-        csr_matvec_add(c_ptr, c_idx, c_val, q, b, 1.0)
-        if alpha != 0.0:
-            csr_matvec_add(k_ptr, k_idx, k_val, s, b, 1.0)
+        csr_matvec_add(k_ptr, k_idx, k_val, p, b, -1.0)
+        csr_matvec_add(c_ptr, c_idx, c_val, q, b, -1.0)
         lu_solve(lptr, lidx, lval, uptr, uidx, uval, udiag, perm_r, perm_c, b, work, ustar)
+        for i in range(n):
+            ustar[i] += upred[i]
         # Kinematics of the wheels at t_{n+1}.
         for w in range(n_w):
             wheel_x[w] += speed[w] * dt
             wheel_theta[w] += wheel_omega[w] * dt
-        m = prepare_local(wheel_x, wheel_theta, window_origin, sections, tables, radii, contact_dof,
-                          h, phi_shear, rail_w, rail_t, surf, surf_origin, surf_dx,
-                          gap_r, gap_s, loc_of, loc_dofs, sec_elem, sec_n, sec_base, sec_tread, sec_loc)
+        m = prepare_local(ustar, wheel_x, wheel_theta, window_origin, sections, tread_floor, tables, radii,
+                          contact_dof, h, phi_shear, rail_w, rail_t, surf, surf_origin, surf_dx, surf_max,
+                          gap_limit, gap_r, gap_s, loc_of, loc_dofs, sec_n, sec_base, sec_tread,
+                          sec_loc, cand, delta_now, cand_idx, n_cand)
         for i in range(m):
             di = loc_dofs[i]
             ystar[i] = ustar[di]
             for j in range(m):
                 G[i, j] = cols[col_slot[loc_dofs[j]], di]
-        # Candidate sections: those within 1 mm of contact in the free response.
-        for w in range(n_w):
-            for i in range(n_sec):
-                if sec_loc[w, i, 0] < 0:
-                    cand[w, i] = False
-                    delta_now[w, i] = -1.0
-                    continue
-                d = ystar[sec_loc[w, i, 0]] + sec_base[w, i]
-                for k in range(4):
-                    d -= sec_n[w, i, k] * ystar[sec_loc[w, i, k + 1]]
-                cand[w, i] = d > -1e-3
-                if not cand[w, i]:
-                    delta_now[w, i] = d
         for g in range(gap_r.size):
             if gap_r[g] >= 0:
                 gap_dn[g] = u[gap_r[g]] - u[gap_s[g]]
                 gap_vn[g] = c4 * (v[gap_r[g]] - v[gap_s[g]]) + c5 * (a[gap_r[g]] - a[gap_s[g]])
         iters = newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, delta_prev,
-                             cand, wheel_par, dt, False, gap_r, gap_s, gap_size, pad_k, pad_c, c1,
-                             gap_dn, gap_vn, loc_of, y, phi, jac, delta_now, force_now, resid, jmat)
+                             cand_idx, n_cand, wheel_par, dt, False, gap_r, gap_s, gap_size, pad_k, pad_c, c1,
+                             gap_dn, gap_vn, loc_of, y, phi, jac, delta_now, force_now, resid, jmat,
+                             ytry, nstep)
         if iters < 0:
             clear_local(m, loc_of, loc_dofs)
             return step, n_out, n_field, STATUS_NEWTON_FAILED
@@ -404,7 +462,6 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
         stats_g[G_NEWTON_MAX] = max(stats_g[G_NEWTON_MAX], iters)
         # Full state at t_{n+1}.
         for i in range(n):
-            work[i] = u[i]
             u[i] = ustar[i]
         for j in range(m):
             if phi[j] != 0.0:
@@ -413,9 +470,8 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
                 for i in range(n):
                     u[i] += f * col[i]
         for i in range(n):
-            a_new = c0 * (u[i] - work[i]) - c2 * v[i] - c3 * a[i]
-            v[i] = v[i] + dt * ((1.0 - gamma) * a[i] + gamma * a_new)
-            a[i] = a_new
+            a[i] = c0 * (u[i] - upred[i])
+            v[i] = vpred[i] + gamma * dt * a[i]
         for j in range(n_prev):
             fnl[prev_dofs[j]] = 0.0
         for j in range(m):
@@ -431,12 +487,14 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
             length = 0
             for i in range(n_sec):
                 delta_prev[w, i] = delta_now[w, i]
+                pen = max(pen, delta_now[w, i])
+            for c in range(n_cand[w]):
+                i = cand_idx[w, c]
                 f = force_now[w, i]
                 if f > 0.0:
                     normal += f
                     tread += f * sec_tread[w, i]
                     length += 1
-                pen = max(pen, delta_now[w, i])
             r_c = radii[w] - (tread / normal if normal > 0.0 else 0.0)
             tangential = 0.0
             if normal > 0.0:

@@ -94,6 +94,7 @@ class SurfaceTable:
         self.block_n = int(round(block_m / spacing_m))
         self.origin_m = 0.0
         self.values_m = np.zeros(0)
+        self.max_m = 0.0  # highest point of the table (bounds which contact sections can touch)
 
     def cover(self, x_lo: float, x_hi: float) -> None:
         """Ensure the table spans [x_lo, x_hi]; regenerate only what is new."""
@@ -120,3 +121,4 @@ class SurfaceTable:
             else:
                 values[:] = self.shape.height_m(x)
         self.origin_m, self.values_m = float(new_origin), values
+        self.max_m = float(values.max(initial=0.0))

@@ -149,7 +149,10 @@ class GapSleeper(_Validated):
 class TrackParams(_Validated):
     sleeper_spacing_m: float = num(0.5435, 0.2, 2.0, doc="L_p")
     elements_per_bay: int = num(10, 1, 100)
-    window_sleepers: int = num(60, 8, 2000, doc="sleepers in the moving track window")
+    window_sleepers: int = num(40, 8, 2000, doc="sleepers in the moving track window")
+    reduction: Literal["none", "craig_bampton"] = "craig_bampton"
+    full_bays: int = num(2, 1, 1000, doc="bays kept as full FE on each side of a wheel's bay")
+    bay_modes: int = num(2, 1, 200, doc="fixed-interface modes per reduced bay")
     sleeper_mass_kg: float = num(265.0, 1.0, 5000.0, doc="m_sl")
     pad: PadParams = PadParams()
     soil: SoilParams = SoilParams()
@@ -157,8 +160,13 @@ class TrackParams(_Validated):
     irregularities: tuple[Defect, ...] = ()
 
     def _check(self) -> None:
-        if not isinstance(self.elements_per_bay, int) or not isinstance(self.window_sleepers, int):
-            raise ParameterError("elements_per_bay, window_sleepers: must be whole numbers")
+        for name in ("elements_per_bay", "window_sleepers", "full_bays", "bay_modes"):
+            if not isinstance(getattr(self, name), int):
+                raise ParameterError(f"{name}: must be a whole number")
+        interior = 2 * (self.elements_per_bay - 1)
+        if self.reduction == "craig_bampton" and self.bay_modes > interior:
+            raise ParameterError(f"bay_modes: {self.bay_modes} exceeds the {interior} interior DOFs of a bay; "
+                                 f"allowed range [1, {interior}] (2 * (elements_per_bay - 1))")
         seen = set()
         for g in self.gap_sleepers:
             if g.sleeper in seen:

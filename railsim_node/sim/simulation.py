@@ -21,10 +21,10 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from . import integrator as ker
-from .contact import hertz_constant, hysteresis_factor, section_damping_coefficient, winkler_coefficient
+from .contact import hertz_constant, hysteresis_factor, winkler_coefficient
 from .irregularity import RailShape, SurfaceTable
 from .params import ParameterError, Scenario
-from .track import LinearSystem, build_system, shift_map
+from .track import LinearSystem, build_system, full_bays
 from .vehicle import chain_links, static_wheel_load_n
 from .wheel import WheelProfile, initial_rotation_rad, flat_depth_m
 
@@ -165,7 +165,12 @@ class Simulation:
         self.vehicles = [sc.vehicle]  # one wheel per chain; trains extend this list
         self.wheels = [sc.wheel]
         self.n_wheels = len(self.vehicles)
-        self.system: LinearSystem = build_system(sc.rail, sc.track, self.vehicles, sc.gravity_m_s2)
+        self.static_wheel_load_n = np.array([static_wheel_load_n(v, sc.gravity_m_s2) for v in self.vehicles])
+        self._setup_wheels()
+        self._x_lo = (sc.track.window_sleepers // 2) * sc.track.sleeper_spacing_m
+        sweep = [(self._x_lo + self.sections_m[0], self._x_lo + sc.track.sleeper_spacing_m + self.sections_m[-1])]
+        self.system: LinearSystem = build_system(sc.rail, sc.track, self.vehicles, sc.gravity_m_s2,
+                                                 full_bays(sc.track, sweep))
         self.dt_s = sc.solver.dt_s
         self.out_every = max(1, int(round(1.0 / (sc.output.rate_hz * self.dt_s))))
         self.output_rate_hz = 1.0 / (self.out_every * self.dt_s)
@@ -173,9 +178,9 @@ class Simulation:
         self.field_every = max(1, int(round(1.0 / (rate * self.dt_s)))) if rate > 0 else 0
         self.field_rate_hz = 1.0 / (self.field_every * self.dt_s) if rate > 0 else 0.0
         self._coef = ker.hht_coefficients(self.dt_s, sc.solver.hht_alpha)
-        self._shift_src = shift_map(self.system.dofs, sc.track.elements_per_bay)
-        self.static_wheel_load_n = np.array([static_wheel_load_n(v, sc.gravity_m_s2) for v in self.vehicles])
-        self._setup_wheels()
+        # Sections within this gap of contact enter Newton: more than wheel and rail can close in
+        # one step (relative vertical speeds stay well below 30 m/s).
+        self._gap_limit_m = max(1e-4, 30.0 * self.dt_s)
         self._setup_window()
         self._factorise()
         self._surface = SurfaceTable(RailShape(sc.track.irregularities + sc.rail.initial_shape))
@@ -185,7 +190,7 @@ class Simulation:
         self._update_shape_load()
         self._observed = self._observed_sleepers()
         dofs = self.system.dofs
-        self._field_dofs = np.concatenate([dofs.rail_w, dofs.sleeper, dofs.soil.ravel()])
+        self._field_dofs = np.arange(dofs.n_total)  # whole state; reduced bays expanded per block
         self.state = self._static_state()
         self.static_rail_deflection_m = self._rail_deflection_now()
         self._initial_state = self._copy_state(self.state)
@@ -204,11 +209,13 @@ class Simulation:
         ds = sc.contact.section_length_m
         n_half = int(math.ceil(half_zone / ds))
         self.sections_m = (np.arange(-n_half, n_half) + 0.5) * ds
-        self._wheel_par = np.array([[winkler_coefficient(w, sc.rail) * ds, hysteresis_factor(sc.contact),
-                                     section_damping_coefficient(sc.contact, load, w, sc.rail)]
+        self._wheel_par = np.array([[winkler_coefficient(w, sc.rail) * ds, hysteresis_factor(sc.contact, load)]
                                     for w, load in zip(self.wheels, self.static_wheel_load_n)])
         self._spin_par = np.array([[sc.contact.friction_coefficient, sc.contact.creep_saturation,
                                     v.wheel_spin_inertia_kg_m2] for v in self.vehicles])
+        # Lower bound of each section's tread height: a round wheel of the series' largest radius.
+        r_max = np.array([p.radius_m + p.table_m.max() for p in self.profiles])
+        self._tread_floor = self._radii[:, None] - np.sqrt(r_max[:, None] ** 2 - self.sections_m[None, :] ** 2)
         depth = [flat_depth_m(w.radius_m, f) for w in self.wheels for f in w.flats]
         self.max_flat_depth_m = max(depth + [0.0])
 
@@ -216,7 +223,6 @@ class Simulation:
         sc, sys_ = self.scenario, self.system
         bay = sys_.bay_m
         n_sl = sc.track.window_sleepers
-        self._x_lo = (n_sl // 2) * bay
         x0 = sc.vehicle.start_position_m
         self._origin0 = math.floor(x0 / bay) * bay - self._x_lo
         self._wheel_x0 = np.array([x0 - self._origin0])
@@ -238,7 +244,10 @@ class Simulation:
         h = sys_.element_m
         lo = self._x_lo + self.sections_m[0] - 2 * h
         hi = self._x_lo + sys_.bay_m + self.sections_m[-1] + 2 * h
-        nodes = np.arange(max(0, int(lo / h)), min(len(dofs.rail_w), int(hi / h) + 2))
+        nodes = np.arange(max(0, int(lo / h)), min(dofs.n_nodes, int(hi / h) + 2))
+        if (dofs.rail_w[nodes] < 0).any():
+            raise ParameterError("track.full_bays: the full-FE zone does not cover the contact zone; "
+                                 "allowed range [1, 1000]")
         need = [dofs.contact, dofs.rail_w[nodes], dofs.rail_theta[nodes]]
         if self.scenario.track.gap_sleepers:
             need += [dofs.rail_w[:: self.scenario.track.elements_per_bay], dofs.sleeper]
@@ -303,30 +312,33 @@ class Simulation:
         if not sc.rail.initial_shape or sc.rail.axial_force_n == 0.0:
             return
         origin = self._origin0 if origin is None else origin
-        dofs, h = self.system.dofs, self.system.element_m
-        x = origin + h * np.arange(len(dofs.rail_w))
+        sys_ = self.system
+        x = origin + sys_.element_m * np.arange(sys_.dofs.n_nodes)
         eps = 1e-5
-        w0 = np.zeros(self.system.n_dofs)
-        w0[dofs.rail_w] = -self._initial_shape.height_m(x)
-        w0[dofs.rail_theta] = -(self._initial_shape.height_m(x + eps) - self._initial_shape.height_m(x - eps)) / (2 * eps)
-        self._load -= self.system.geometric @ w0
+        w0 = np.zeros(2 * sys_.dofs.n_nodes)  # full nodal (w, theta), down positive
+        w0[0::2] = -self._initial_shape.height_m(x)
+        w0[1::2] = -(self._initial_shape.height_m(x + eps) - self._initial_shape.height_m(x - eps)) / (2 * eps)
+        self._load -= sys_.expansion.T @ (sys_.geometric_full @ w0)
 
     # --- static equilibrium -----------------------------------------------------------------
 
-    def _local_geometry(self, wheel_x, wheel_theta, origin):
+    def _local_geometry(self, u, wheel_x, wheel_theta, origin):
         n_w, n_sec = self.n_wheels, self.sections_m.size
         arr = dict(loc_of=np.full(self.system.n_dofs, -1, dtype=np.int64),
-                   loc_dofs=np.empty(ker.MAX_LOCAL, dtype=np.int64),
-                   sec_elem=np.empty((n_w, n_sec), dtype=np.int64), sec_n=np.empty((n_w, n_sec, 4)),
+                   loc_dofs=np.empty(ker.MAX_LOCAL, dtype=np.int64), sec_n=np.empty((n_w, n_sec, 4)),
                    sec_base=np.empty((n_w, n_sec)), sec_tread=np.empty((n_w, n_sec)),
-                   sec_loc=np.empty((n_w, n_sec, 5), dtype=np.int64))
+                   sec_loc=np.empty((n_w, n_sec, 5), dtype=np.int64), cand=np.zeros((n_w, n_sec), dtype=np.bool_),
+                   delta_free=np.empty((n_w, n_sec)), cand_idx=np.empty((n_w, n_sec), dtype=np.int64),
+                   n_cand=np.zeros(n_w, dtype=np.int64))
         gap_r, gap_s, _ = self._gap_arrays(origin)
         dofs, sys_ = self.system.dofs, self.system
-        m = ker.prepare_local(wheel_x, wheel_theta, origin, self.sections_m, self._tables, self._radii,
-                              dofs.contact, sys_.element_m, sys_.element.shear_parameter,
+        m = ker.prepare_local(u, wheel_x, wheel_theta, origin, self.sections_m, self._tread_floor, self._tables,
+                              self._radii, dofs.contact, sys_.element_m, sys_.element.shear_parameter,
                               dofs.rail_w, dofs.rail_theta, self._surface.values_m, self._surface.origin_m,
-                              self._surface.spacing_m, gap_r, gap_s, arr["loc_of"], arr["loc_dofs"],
-                              arr["sec_elem"], arr["sec_n"], arr["sec_base"], arr["sec_tread"], arr["sec_loc"])
+                              self._surface.spacing_m, self._surface.max_m, self._gap_limit_m, gap_r, gap_s,
+                              arr["loc_of"], arr["loc_dofs"], arr["sec_n"], arr["sec_base"], arr["sec_tread"],
+                              arr["sec_loc"], arr["cand"], arr["delta_free"], arr["cand_idx"],
+                              arr["n_cand"])
         return m, arr
 
     def _static_forces(self, u, m, arr, origin):
@@ -341,7 +353,7 @@ class Simulation:
         zeros = np.zeros(gap_r.size)
         pad = self.scenario.track.pad
         ker.local_forces(y, m, arr["sec_n"], arr["sec_base"], arr["sec_loc"], np.zeros((n_w, n_sec)),
-                         np.ones((n_w, n_sec), dtype=np.bool_), self._wheel_par, 1.0, True,
+                         arr["cand_idx"], arr["n_cand"], self._wheel_par, 1.0, True,
                          gap_r, gap_s, gap_g, pad.stiffness_n_m, pad.damping_n_s_m, 0.0, zeros, zeros,
                          arr["loc_of"], phi, jac, delta, force)
         return phi[:m], jac[:m, :m], delta, force
@@ -351,9 +363,9 @@ class Simulation:
         sc, sys_ = self.scenario, self.system
         theta0 = np.array([initial_rotation_rad(w, v.speed_m_s) for w, v in zip(self.wheels, self.vehicles)])
         origin = self._origin0
-        m, arr = self._local_geometry(self._wheel_x0, theta0, origin)
+        u = self._static_guess()
+        m, arr = self._local_geometry(u, self._wheel_x0, theta0, origin)
         loc = arr["loc_dofs"][:m]
-        u = self._static_guess(arr, origin)
         k = sys_.stiffness.tocsc()
         for _ in range(60):
             phi, jac, delta, force = self._static_forces(u, m, arr, origin)
@@ -368,6 +380,7 @@ class Simulation:
         else:
             raise SimulationError("static equilibrium: Newton did not converge in 60 iterations")
         phi, jac, delta, force = self._static_forces(u, m, arr, origin)
+        delta = np.where(arr["cand"], delta, arr["delta_free"])
         fnl = np.zeros(sys_.n_dofs)
         fnl[loc] = phi
         st = SimState(u=u, v=np.zeros_like(u), a=np.zeros_like(u), fnl=fnl, wheel_x=self._wheel_x0.copy(),
@@ -379,7 +392,7 @@ class Simulation:
         st.last_normal_n = force.sum(axis=1)
         return st
 
-    def _static_guess(self, arr, origin) -> np.ndarray:
+    def _static_guess(self) -> np.ndarray:
         """Track under point loads, vehicle chains hung above with their springs compressed."""
         sys_, dofs = self.system, self.system.dofs
         track = np.arange(dofs.n_track)
@@ -417,13 +430,9 @@ class Simulation:
         return self.state.steps
 
     def _shift(self) -> None:
-        st, src = self.state, self._shift_src
-        keep = src >= 0
+        st = self.state
         for name in ("u", "v", "a", "fnl"):
-            arr = getattr(st, name)
-            new = np.zeros_like(arr)
-            new[keep] = arr[src[keep]]
-            setattr(st, name, new)
+            setattr(st, name, self.system.shift @ getattr(st, name))
         st.wheel_x -= self.system.bay_m
         st.window_origin_m += self.system.bay_m
         self._update_shape_load(st.window_origin_m)
@@ -440,7 +449,7 @@ class Simulation:
         out = self._alloc_out(n_samples)
         out_f = self._alloc_fields(n_fields)
         done, written, written_f = 0, 0, 0
-        m_arr, c_arr, k_arr = _csr(sys_.mass), _csr(sys_.damping), _csr(sys_.stiffness)
+        c_arr, k_arr = _csr(sys_.damping), _csr(sys_.stiffness)
         pad = self.scenario.track.pad
         chain = np.full((self.n_wheels, CHAIN_MAX), -1, dtype=np.int64)
         for w, dofs in enumerate(sys_.dofs.vehicle):
@@ -454,13 +463,14 @@ class Simulation:
             views_f = [a[written_f:] for a in out_f]
             k, n_out, n_f, status = ker.run_steps(
                 n_steps - done, st.steps, self._coef, self.scenario.solver.newton_tol_m,
-                self.scenario.solver.newton_max_iter, *m_arr, *c_arr, *k_arr, *self._lu_arrays,
+                self.scenario.solver.newton_max_iter, *c_arr, *k_arr, *self._lu_arrays,
                 self._cols, self._col_slot, self._load, st.u, st.v, st.a, st.fnl,
                 sys_.element_m, sys_.element.shear_parameter, sys_.dofs.rail_w, sys_.dofs.rail_theta,
                 sys_.dofs.sleeper, st.wheel_x, st.wheel_theta, st.wheel_omega, self._speed, self._radii,
                 self._tables, sys_.dofs.contact, self._wheel_par, self._spin_par, self.sections_m,
-                st.delta_prev, st.window_origin_m, self._x_lo + sys_.bay_m, self._surface.values_m,
-                self._surface.origin_m, self._surface.spacing_m, gap_r, gap_s, gap_g,
+                self._tread_floor, st.delta_prev, st.window_origin_m, self._x_lo + sys_.bay_m,
+                self._surface.values_m, self._surface.origin_m, self._surface.spacing_m, self._surface.max_m,
+                self._gap_limit_m, gap_r, gap_s, gap_g,
                 pad.stiffness_n_m, pad.damping_n_s_m, self._obs_dofs(st.window_origin_m), self.out_every,
                 self._field_dofs, self.field_every, *views, *views_f, st.stats_w, st.stats_g, chain)
             st.steps += k
@@ -516,12 +526,10 @@ class Simulation:
         t, wh, veh, obs, it = (a[:n] for a in out)
         ft, forigin, field, fwheel = (a[:n_f] for a in out_f)
         dofs = self.system.dofs
-        n_nodes, n_sl = len(dofs.rail_w), len(dofs.sleeper)
         track_fields = TrackFields(
             node_spacing_m=self.system.element_m, sleeper_spacing_m=self.system.bay_m, time_s=ft,
-            window_origin_m=forigin, rail_deflection_m=field[:, :n_nodes],
-            sleeper_displacement_m=field[:, n_nodes:n_nodes + n_sl],
-            soil_displacement_m=field[:, n_nodes + n_sl:].reshape(n_f, n_sl, 3),
+            window_origin_m=forigin, rail_deflection_m=(self.system.expansion @ field.T).T[:, 0::2].copy(),
+            sleeper_displacement_m=field[:, dofs.sleeper], soil_displacement_m=field[:, dofs.soil],
             wheel_position_m=fwheel[:, :, 0], wheel_angle_rad=fwheel[:, :, 1],
             contact_normal_force_n=fwheel[:, :, 2])
         return SampleBlock(
@@ -550,8 +558,8 @@ class Simulation:
             chain[w, CHAIN_MAX - len(c):] = st.u[c]
         normal = np.array([-st.fnl[c] for c in dofs.contact])
         return TrackState(
-            time_s=self.time_s, rail_x_m=st.window_origin_m + sys_.element_m * np.arange(len(dofs.rail_w)),
-            rail_deflection_m=st.u[dofs.rail_w].copy(),
+            time_s=self.time_s, rail_x_m=st.window_origin_m + sys_.element_m * np.arange(dofs.n_nodes),
+            rail_deflection_m=sys_.rail_deflection(st.u),
             sleeper_x_m=st.window_origin_m + sys_.bay_m * np.arange(len(dofs.sleeper)),
             sleeper_index=first + np.arange(len(dofs.sleeper)),
             sleeper_displacement_m=st.u[dofs.sleeper].copy(), soil_displacement_m=st.u[dofs.soil].copy(),
