@@ -13,6 +13,9 @@ COMMANDS = [
     "railsim_node.commands.simulate",
     "railsim_node.commands.replay",
     "railsim_node.commands.recover",
+    "railsim_node.commands.view",
+    "railsim_node.commands.snapshot",
+    "railsim_node.commands.report",
 ]
 
 

@@ -22,7 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .scene import Frames, Outputs, Scene, SceneGeometry, SceneSettings, Series
+from .data import frames_from_block, series_from_block
+from .scene import Outputs, Scene, SceneGeometry, SceneSettings
 
 MODES = ("off", "save", "spawn", "connect", "serve")
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
@@ -39,31 +40,6 @@ def parse_modes(mode: str | list[str] | tuple[str, ...]) -> set[str]:
     if "off" in modes and len(modes) > 1:
         raise ValueError(f"rerun: {mode!r} combines 'off' with other modes")
     return modes - {"off"}
-
-
-def frames_from_block(block, vehicle_t: np.ndarray, vehicle_u: np.ndarray) -> Frames:
-    """The block's track snapshots, with the vehicle displacement interpolated at their times."""
-    f = block.fields
-    n = len(f)
-    if vehicle_t.size:
-        u = np.empty((n,) + vehicle_u.shape[1:])
-        flat_u = vehicle_u.reshape(vehicle_u.shape[0], -1)
-        flat_out = u.reshape(n, -1)
-        for c in range(flat_u.shape[1]):
-            flat_out[:, c] = np.interp(f.time_s, vehicle_t, flat_u[:, c])
-    else:
-        u = np.zeros((n, f.wheel_position_m.shape[1], 4))
-    return Frames(time_s=f.time_s, window_origin_m=f.window_origin_m, rail_deflection_m=f.rail_deflection_m,
-                  sleeper_displacement_m=f.sleeper_displacement_m, soil_displacement_m=f.soil_displacement_m,
-                  wheel_position_m=f.wheel_position_m, wheel_angle_rad=f.wheel_angle_rad,
-                  contact_normal_force_n=f.contact_normal_force_n, vehicle_displacement_m=u)
-
-
-def series_from_block(block) -> Series:
-    return Series(time_s=block.time_s, contact_normal_force_n=block.contact_normal_force_n,
-                  penetration_m=block.penetration_m, rail_deflection_m=block.rail_deflection_m,
-                  sleeper_acceleration_m_s2=block.sleeper_acceleration_m_s2,
-                  soil_acceleration_m_s2=block.soil_acceleration_m_s2)
 
 
 class RerunSink:

@@ -38,6 +38,8 @@ import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
+from .data import Frames, Series
+
 APP_ID = "railsim"
 TIMELINE = "sim_time"
 
@@ -89,6 +91,10 @@ class SceneSettings:
             raise ValueError(f"frame_every: {self.frame_every} must be at least 1")
 
 
+def _chain_columns(sc) -> tuple[int, int, int]:
+    return (0, 1, 3) if sc.vehicle.contact_mass_kg > 0 else (1, 2, 3)
+
+
 def _first_contact_x(sc) -> float:
     return float(sc.vehicle.start_position_m + sc.vehicle.speed_m_s * sc.wheel.first_flat_contact_time_s)
 
@@ -104,6 +110,9 @@ class SceneGeometry:
     flat_angles_rad: tuple[tuple[float, ...], ...]  # body angle of each flat's centre, per wheel
     observed_sleepers: tuple[int, ...]
     focus_x_m: float = 0.0  # where the 3D view looks first: the first flat contact
+    # Columns of vehicle_displacement_m (the core right-aligns the chain when there is no contact
+    # mass): car body, bogie, and the mass that carries the wheel rim.
+    chain_columns: tuple[int, int, int] = (0, 1, 3)
     name: str = "railsim"
 
     @property
@@ -121,6 +130,7 @@ class SceneGeometry:
             flat_angles_rad=tuple(tuple(math.radians(f.angle_deg) for f in w.flats) for w in sim.wheels),
             observed_sleepers=tuple(int(n) for n in sim.observed_sleepers),
             focus_x_m=_first_contact_x(sc),
+            chain_columns=_chain_columns(sc),
             name=sc.name,
         )
 
@@ -144,50 +154,15 @@ class SceneGeometry:
             flat_angles_rad=tuple(tuple(math.radians(f.angle_deg) for f in w.flats) for w in wheels),
             observed_sleepers=tuple(int(n) for n in observed_sleepers),
             focus_x_m=_first_contact_x(sc),
+            chain_columns=_chain_columns(sc),
             name=sc.name,
         )
-
-
-@dataclass
-class Frames:
-    """Whole-track snapshots (the layout of `TrackFields` plus the vehicle), shapes (f, ...)."""
-
-    time_s: np.ndarray  # (f,)
-    window_origin_m: np.ndarray  # (f,)
-    rail_deflection_m: np.ndarray  # (f, nodes), down +
-    sleeper_displacement_m: np.ndarray  # (f, sleepers)
-    soil_displacement_m: np.ndarray  # (f, sleepers, 3)
-    wheel_position_m: np.ndarray  # (f, wheels)
-    wheel_angle_rad: np.ndarray  # (f, wheels)
-    contact_normal_force_n: np.ndarray  # (f, wheels)
-    vehicle_displacement_m: np.ndarray  # (f, wheels, 4): car body, bogie, wheelset, contact mass
-
-    def __len__(self) -> int:
-        return int(self.time_s.size)
-
-    def take(self, index: np.ndarray) -> "Frames":
-        return Frames(**{k: v[index] for k, v in self.__dict__.items()})
-
-
-@dataclass
-class Series:
-    """Time series at the output rate, shapes (k, ...)."""
-
-    time_s: np.ndarray
-    contact_normal_force_n: np.ndarray  # (k, wheels)
-    penetration_m: np.ndarray  # (k, wheels)
-    rail_deflection_m: np.ndarray  # (k, wheels), down +
-    sleeper_acceleration_m_s2: np.ndarray  # (k, observed)
-    soil_acceleration_m_s2: np.ndarray  # (k, observed, 3)
-
-    def __len__(self) -> int:
-        return int(self.time_s.size)
 
 
 def blueprint(geometry: SceneGeometry, settings: SceneSettings) -> rrb.Blueprint:
     """3D view on the left, the plots stacked on the right, sim_time selected."""
     x = geometry.focus_x_m
-    eye = rrb.archetypes.EyeControls3D(position=[x - 0.9, -4.2, 1.0], look_target=[x, 0.0, 0.15],
+    eye = rrb.archetypes.EyeControls3D(position=[x - 1.0, -5.2, 1.5], look_target=[x, 0.0, 0.35],
                                        eye_up=[0.0, 0.0, 1.0])
     view3d = rrb.Spatial3DView(origin="world", name="track", eye_controls=eye)
     plots = [rrb.TimeSeriesView(origin="plots/contact_force", name="contact force (kN)"),
@@ -384,7 +359,8 @@ class Scene:
             r0 = g.wheel_radius_m[w]
             xw = fr.wheel_position_m[:, w]
             u = fr.vehicle_displacement_m[:, w, :]
-            zw = r0 - k * u[:, 3]  # the contact mass carries the rim
+            c_body, c_bogie, c_rim = g.chain_columns
+            zw = r0 - k * u[:, c_rim]  # the contact mass (or the wheelset) carries the rim
             half = 0.5 * fr.wheel_angle_rad[:, w]
             quat = np.stack([np.zeros(f), np.sin(half), np.zeros(f), np.cos(half)], axis=1)
             centre = np.stack([xw, np.zeros(f), zw], axis=1)
@@ -403,8 +379,8 @@ class Scene:
             rec.send_columns(f"world/force_{w}", indexes=index,
                              columns=rr.Arrows3D.columns(origins=contact, vectors=vectors))
             # Bogie and body: their dynamic displacement from the first frame (static equilibrium).
-            zc_body = r0 + BODY_ABOVE_AXLE_M - k * (u[:, 0] - ref[w, 0])
-            zb = r0 + BOGIE_ABOVE_AXLE_M - k * (u[:, 1] - ref[w, 1])
+            zc_body = r0 + BODY_ABOVE_AXLE_M - k * (u[:, c_body] - ref[w, c_body])
+            zb = r0 + BOGIE_ABOVE_AXLE_M - k * (u[:, c_bogie] - ref[w, c_bogie])
             rec.send_columns(f"world/bogie_{w}", indexes=index,
                              columns=rr.Boxes3D.columns(centers=np.stack([xw, np.zeros(f), zb], axis=1)))
             rec.send_columns(f"world/car_body_{w}", indexes=index,

@@ -1,0 +1,32 @@
+"""`railsim report FILE.mcap -o DIR`: PNG plots of a run like the paper's Fig. 4-7."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def register(sub) -> None:
+    p = sub.add_parser("report", help="PNG plots of a recording like the paper's Fig. 4-7 (matplotlib)")
+    p.add_argument("recording", type=Path, help="MCAP file written by `railsim simulate --mcap` or the node")
+    p.add_argument("-o", "--output", type=Path, required=True, help="directory for the PNGs")
+    p.add_argument("--zoom-ms", type=float, default=6.0,
+                   help="half width of the impact close-up around the force peak, ms (0: none; default 6)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..cli import CommandError
+    from ..viz.recording_data import RecordingDataError, load_recording
+    from ..viz.report import make_report
+
+    if args.zoom_ms < 0:
+        raise CommandError(f"--zoom-ms: {args.zoom_ms} must be >= 0")
+    try:
+        data = load_recording(args.recording, with_frames=False)
+    except RecordingDataError as exc:
+        raise CommandError(str(exc)) from exc
+    report = make_report(data.series, args.output, observed_sleepers=data.observed_sleepers,
+                         title=f"{data.scenario.name}: {args.recording.name}", zoom_half_s=args.zoom_ms * 1e-3)
+    for p in report.paths:
+        print(p)
+    return 0

@@ -1,0 +1,72 @@
+"""`railsim snapshot FILE.rrd|FILE.mcap --at T [--at T ...] -o DIR`: PNG pictures of the 3D scene at
+chosen sim times, rendered by a headless rerun viewer (software Vulkan is enough: Debian's
+mesa-vulkan-drivers, installed by launch_scripts/setup.sh)."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from .view import add_scene_arguments, settings_from_args
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ValueError(f"--window-size: {text!r} is not WIDTHxHEIGHT, e.g. 2130x830") from None
+    if not (200 <= w <= 8000 and 200 <= h <= 8000):
+        raise ValueError(f"--window-size: {text}: each side must be in [200, 8000]")
+    return w, h
+
+
+def register(sub) -> None:
+    p = sub.add_parser("snapshot", help="PNG pictures of the 3D scene at chosen sim times (headless)")
+    p.add_argument("input", type=Path, help=".rrd (from simulate --rrd / view) or .mcap recording")
+    p.add_argument("--at", dest="times", type=float, action="append", required=True, metavar="T",
+                   help="sim time in seconds; repeat for several pictures")
+    p.add_argument("-o", "--output", type=Path, required=True, help="directory for the PNGs")
+    p.add_argument("--window-size", default="2130x830", metavar="WxH",
+                   help="viewer window in logical points (default 2130x830: a 3D view of about 1280x720)")
+    p.add_argument("--whole-window", action="store_true", help="picture the whole viewer (3D view and plots)")
+    add_scene_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..cli import CommandError
+    from ..viz import scene
+    from ..viz.convert import rrd_from_recording
+    from ..viz.recording_data import RecordingDataError
+
+    try:
+        size = _size(args.window_size)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from exc
+    if not args.input.is_file():
+        raise CommandError(f"{args.input}: no such file")
+    with tempfile.TemporaryDirectory(prefix="railsim-snapshot-") as tmp:
+        rrd = args.input
+        if args.input.suffix.lower() == ".mcap":
+            rrd = Path(tmp) / "scene.rrd"
+            try:
+                rrd_from_recording(args.input, rrd, settings=settings_from_args(args))
+            except RecordingDataError as exc:
+                raise CommandError(str(exc)) from exc
+        elif args.input.suffix.lower() != ".rrd":
+            raise CommandError(f"{args.input}: expected a .rrd or .mcap file")
+        span = scene.rrd_time_range(rrd)
+        if span is None:
+            raise CommandError(f"{args.input}: no data on the sim_time timeline")
+        outside = [t for t in args.times if not span[0] - 1e-9 <= t <= span[1] + 1e-9]
+        if outside:
+            raise CommandError(f"--at {outside[0]:g}: outside the recording's sim time "
+                               f"[{span[0]:.6g}, {span[1]:.6g}] s")
+        try:
+            paths = scene.screenshots(rrd, args.times, args.output, window_size=size,
+                                      whole_window=args.whole_window)
+        except RuntimeError as exc:
+            raise CommandError(f"headless viewer: {exc}") from exc
+    for t, p in zip(args.times, paths):
+        print(f"t = {t:.6f} s: {p}")
+    return 0

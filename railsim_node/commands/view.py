@@ -1,0 +1,50 @@
+"""`railsim view FILE.mcap -o FILE.rrd`: the rerun 3D scene of a recording (what --rrd writes live)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+def add_scene_arguments(p) -> None:
+    from ..viz.scene import SceneSettings
+
+    d = SceneSettings()
+    p.add_argument("--scale", type=float, default=d.scale,
+                   help=f"exaggeration of vertical displacements and wheel out-of-roundness (default {d.scale:g})")
+    p.add_argument("--force-scale", type=float, default=d.force_scale_m_per_n, metavar="M_PER_N",
+                   help=f"force arrow length per newton (default {d.force_scale_m_per_n:g} m/N)")
+    p.add_argument("--frame-every", type=int, default=d.frame_every, metavar="N",
+                   help="log every N-th track snapshot (default 1: all, 2 kHz of sim time by default)")
+    p.add_argument("--no-plots", action="store_true", help="only the 3D view, no time series")
+
+
+def settings_from_args(args):
+    from ..cli import CommandError
+    from ..viz.scene import SceneSettings
+
+    try:
+        return SceneSettings(scale=args.scale, force_scale_m_per_n=args.force_scale,
+                             frame_every=args.frame_every, plots=not args.no_plots)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from exc
+
+
+def register(sub) -> None:
+    p = sub.add_parser("view", help="build the rerun 3D scene (.rrd) of an MCAP recording")
+    p.add_argument("recording", type=Path, help="MCAP file written by `railsim simulate --mcap` or the node")
+    p.add_argument("-o", "--output", type=Path, required=True, help="the .rrd file to write")
+    add_scene_arguments(p)
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..cli import CommandError
+    from ..viz.convert import rrd_from_recording
+    from ..viz.recording_data import RecordingDataError
+
+    try:
+        frames, samples = rrd_from_recording(args.recording, args.output, settings=settings_from_args(args))
+    except RecordingDataError as exc:
+        raise CommandError(str(exc)) from exc
+    print(f"{args.output}: {frames} frames, {samples} samples (open with: rerun {args.output})")
+    return 0
