@@ -20,6 +20,7 @@ railsim_node:
     # stepping
     real_time_factor: 1.0             # sim s per wall s; 0 = as fast as possible
     chunk_period_s: 0.1               # [0.01, 0.5]
+    start_paused: false               # true: wait for ~/resume or ~/step
     exit_on_done: true
     topic_map: ""                     # "" = msgs_config/topics.yaml
     # recording (railsim_node.recording, issue 4)

@@ -75,7 +75,7 @@ class RailsimNode(Node):
         self._open_recorder()
         self._rerun = None
         self._open_rerun()
-        self.state = "running"
+        self.state = "paused" if p("start_paused") else "running"
         self.done = False
         self.exit_code = 0
         self._behind_logged = False
@@ -91,7 +91,9 @@ class RailsimNode(Node):
             self.create_service(Trigger, f"~/{name}", cb)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._timer = self.create_timer(p("chunk_period_s"), self._tick, clock=self._steady)
+        self._publish_block(self.sim.step(0))  # the latched scenario, before any sample
         self._publish_clock()
+        self._publish_diagnostics()
         self.get_logger().info(
             f"scenario {self.sim.scenario.name}: dt {self.sim.dt_s:g} s, output {self.sim.output_rate_hz:g} Hz, "
             f"fields {self.sim.field_rate_hz:g} Hz, duration {self._duration_s():g} s, real-time factor "
@@ -296,9 +298,8 @@ class RailsimNode(Node):
             for topic, msg, _ in msgs:
                 pubs[topic].publish(msg)
         else:
-            from rclpy.serialization import serialize_message
             for topic, msg, stamp in msgs:
-                data = serialize_message(msg)  # serialize once: the same bytes go out and into the file
+                data = rec.serialize(topic, msg)  # exact wire bytes, once: the same go out and into the file
                 pubs[topic].publish(data)
                 rec.write(topic, data, stamp)
         if self._rerun is not None:
@@ -433,6 +434,7 @@ class RailsimNode(Node):
         self.state = "paused" if was in ("paused", "done", "failed") else "running"
         self._reanchor(time.monotonic())
         self._rates.clear()
+        self._publish_block(self.sim.step(0))  # the scenario again
         self._publish_clock()
         self._publish_diagnostics()
         response.success, response.message = True, f"reset to t = 0, {self.state}{rebuilt}"

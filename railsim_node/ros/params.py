@@ -60,6 +60,7 @@ NODE_SETTINGS = [
     NodeSetting("real_time_factor", 1.0, "simulated seconds per wall second; 0 = as fast as possible", (0.0, 1e4)),
     NodeSetting("chunk_period_s", 0.1, "wall period of one stepping chunk, s (messages go out in per-chunk batches)",
                 (0.01, 0.5)),
+    NodeSetting("start_paused", False, "start paused (~/resume or ~/step to go), e.g. until subscribers are up"),
     NodeSetting("exit_on_done", True, "exit (code 0) when duration_s is reached; false: stay up, paused"),
     NodeSetting("topic_map", "", "topic map YAML; '' = msgs_config/topics.yaml (start-up only)"),
     NodeSetting("record_path", DEFAULT_RECORD_PATH,

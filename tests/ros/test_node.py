@@ -1,0 +1,205 @@
+"""railsim-node over real DDS: counts, stamps, /clock, services, parameters, signals."""
+
+from __future__ import annotations
+
+import signal
+import time
+
+import pytest
+import yaml
+
+from ros_harness import FAST, builder_for
+
+NS = 1_000_000_000
+SAMPLE_TOPIC = "/railsim/wheel_0/contact_force"
+
+
+def _stamp(msg) -> int:
+    return msg.header.stamp.sec * NS + msg.header.stamp.nanosec
+
+
+def _diag(msg) -> dict:
+    return {kv.key: kv.value for kv in msg.status[0].values}
+
+
+@pytest.fixture(scope="module")
+def builder():
+    return builder_for()
+
+
+def _subscribe_all(probe, builder):
+    probe.subscribe_map(builder.topic_types(), builder.qos())
+    return builder.topic_types()
+
+
+def test_every_sample_once_in_order_with_clock(probe, start_node, builder):
+    types = _subscribe_all(probe, builder)
+    node = start_node(start_paused=True)
+    sample_topics = [t for t in types if t not in ("/clock", "/diagnostics", "/railsim/scenario",
+                                                   "/railsim/markers", "/railsim/track/rail_profile",
+                                                   "/railsim/track/sleeper_profile")]
+    assert probe.wait_for_publishers(list(types)), node.log()
+    probe.spin_for(0.5)  # let the reliable readers match
+    assert probe.trigger("resume").success
+    assert node.wait(60) == 0, node.log()
+    probe.spin_for(1.0)
+    got = probe.received
+    n_expected = int(round(FAST["duration_s"] * FAST["output_rate_hz"]))  # 40
+    for topic in sample_topics:
+        stamps = [_stamp(m) for m in got[topic]]
+        assert len(stamps) == n_expected, (topic, len(stamps))
+        # exactly the sample grid k / rate, k = 1..n: none lost, none repeated, in order
+        assert stamps == [k * NS // int(FAST["output_rate_hz"]) for k in range(1, n_expected + 1)], topic
+    n_fields = int(round(FAST["duration_s"] * FAST["field_rate_hz"]))  # 10
+    for topic in ("/railsim/track/rail_profile", "/railsim/track/sleeper_profile"):
+        stamps = [_stamp(m) for m in got[topic]]
+        assert len(stamps) == n_fields and stamps == sorted(set(stamps)), (topic, stamps)
+    cloud = got["/railsim/track/rail_profile"][-1]
+    assert cloud.point_step == 24 and [f.name for f in cloud.fields] == ["x", "y", "z"]
+    assert len(cloud.data) == 24 * cloud.width * cloud.height
+    # the contact force is the static wheel load, up (z) and about 100 kN
+    fz = [m.wrench.force.z for m in got[SAMPLE_TOPIC]]
+    assert 80e3 < min(fz) and max(fz) < 120e3
+    # /clock is monotonic and ends at the duration
+    clock = [m.clock.sec * NS + m.clock.nanosec for m in got["/clock"]]
+    assert clock and clock == sorted(clock) and clock[-1] == int(FAST["duration_s"] * NS)
+    # the latched scenario is the one the node runs
+    scen = yaml.safe_load(got["/railsim/scenario"][-1].data)
+    assert scen["solver"]["dt_s"] == FAST["dt_s"] and scen["output"]["rate_hz"] == FAST["output_rate_hz"]
+    diag = _diag(got["/diagnostics"][-1])
+    assert diag["state"] == "done" and float(diag["sim_time_s"]) == pytest.approx(FAST["duration_s"])
+
+
+def test_real_time_factor_is_followed(probe, start_node):
+    from diagnostic_msgs.msg import DiagnosticArray
+    seen = []  # (receive time, diagnostics)
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                   lambda m: seen.append((time.monotonic(), _diag(m))), 50)
+    rtf, duration = 0.05, 0.05
+    node = start_node(start_paused=True, real_time_factor=rtf, duration_s=duration)
+    assert probe.wait_for_publishers(["/diagnostics"]), node.log()
+    probe.spin_for(0.3)
+    t0 = time.monotonic()
+    assert probe.trigger("resume").success
+    assert probe.spin_until(lambda: seen and seen[-1][1]["state"] == "done", 30), node.log()
+    wall = seen[-1][0] - t0
+    assert node.wait(30) == 0, node.log()
+    # 0.05 s of sim time at factor 0.05 is 1 s of wall time (+ up to one chunk period)
+    assert 0.9 < wall < 1.25, (wall, node.log())
+    achieved = float([d for _, d in seen if d["state"] == "running"][-1]["real_time_factor_achieved"])
+    assert achieved == pytest.approx(rtf, rel=0.15), (achieved, node.log())
+    assert "cannot keep up" not in node.log()
+
+
+def test_behind_runs_at_best_rate_and_says_so_once(probe, start_node):
+    node = start_node(real_time_factor=1000.0, duration_s=0.05)
+    assert node.wait(60) == 0, node.log()
+    assert node.log().count("cannot keep up") == 1, node.log()
+
+
+def test_services_pause_step_resume_reset(probe, start_node, builder):
+    from rosgraph_msgs.msg import Clock
+    from sensor_msgs.msg import PointCloud2  # noqa: F401
+    clock = probe.subscribe("/clock", Clock, builder.qos()["/clock"])
+    from geometry_msgs.msg import WrenchStamped
+    forces = probe.subscribe(SAMPLE_TOPIC, WrenchStamped, builder.qos()[SAMPLE_TOPIC])
+    from std_msgs.msg import String
+    scen = probe.subscribe("/railsim/scenario", String, builder.qos()["/railsim/scenario"])
+    rtf, period = 0.01, 0.1  # one chunk = 1 ms of sim time = 2 samples at 2 kHz
+    node = start_node(start_paused=True, real_time_factor=rtf, chunk_period_s=period, duration_s=0.0)
+    assert probe.wait_for_publishers([SAMPLE_TOPIC, "/clock"]), node.log()
+    probe.spin_for(0.5)
+    assert not probe.trigger("pause").success  # already paused
+    r = probe.trigger("step")
+    assert r.success, r.message
+    assert probe.spin_until(lambda: len(forces) == 2, 5), len(forces)
+    probe.spin_for(0.5)
+    assert len(forces) == 2  # paused: nothing more
+    assert probe.spin_until(lambda: clock and clock[-1].clock.nanosec == 1_000_000, 5)
+    assert probe.trigger("resume").success
+    assert not probe.trigger("step").success  # step only while paused
+    assert probe.spin_until(lambda: len(forces) >= 10, 10), len(forces)
+    assert probe.trigger("pause").success
+    probe.spin_for(0.5)
+    n = len(forces)
+    probe.spin_for(0.5)
+    assert len(forces) == n
+    stamps = [_stamp(m) for m in forces]
+    assert stamps == [k * NS // 2000 for k in range(1, n + 1)]
+    n_scen = len(scen)
+    r = probe.trigger("reset")
+    assert r.success, r.message
+    assert probe.spin_until(lambda: len(scen) > n_scen, 5)  # the scenario goes out again
+    assert probe.spin_until(lambda: clock[-1].clock.sec == 0 and clock[-1].clock.nanosec == 0, 5)
+    assert probe.trigger("step").success  # reset kept it paused
+    assert probe.spin_until(lambda: len(forces) == n + 2, 5)
+    assert _stamp(forces[-2]) == NS // 2000  # back at the first sample after t = 0
+
+
+def test_runtime_parameter_changes(probe, start_node):
+    from std_msgs.msg import String
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    scen = probe.subscribe("/railsim/scenario", String, QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    node = start_node(start_paused=True, duration_s=0.0)
+    assert probe.wait_for_publishers(["/railsim/scenario"]), node.log()
+    bad = probe.set_parameters(speed_kmh=600.0)[0]
+    assert not bad.successful and "speed_kmh" in bad.reason and "500" in bad.reason, bad.reason
+    bad = probe.set_parameters(speed_kmh=0.0)[0]  # inside rclpy's range, the core rejects it
+    assert not bad.successful and "vehicle.speed_kmh" in bad.reason, bad.reason
+    bad = probe.set_parameters(flats="[{length_m: 0.9}]")[0]
+    assert not bad.successful and "length_m" in bad.reason, bad.reason
+    bad = probe.set_parameters(flats="[{length_m: ")[0]
+    assert not bad.successful and "flats" in bad.reason, bad.reason
+    bad = probe.set_parameters(record_path="/tmp/x.mcap")[0]
+    assert not bad.successful and "start-up" in bad.reason, bad.reason
+    ok = probe.set_parameters(speed_kmh=80)[0]  # an integer is fine
+    assert ok.successful, ok.reason
+    assert probe.spin_until(lambda: scen, 5)
+    assert yaml.safe_load(scen[-1].data)["vehicle"]["speed_kmh"] == 100.0  # applies at reset
+    r = probe.trigger("reset")
+    assert r.success and "rebuilt" in r.message, r.message
+    assert probe.spin_until(lambda: yaml.safe_load(scen[-1].data)["vehicle"]["speed_kmh"] == 80.0, 10)
+    assert node.proc.poll() is None  # never crashed
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("speed_kmh", -5.0, ["speed_kmh", "500"]),
+    ("dt_s", 0.5, ["dt_s", "0.001"]),
+    ("flats", "'[{length_m: 0.9}]'", ["flats", "length_m"]),
+    ("output_rate_hz", 0.0, ["output_rate_hz", "1"]),
+])
+def test_bad_parameter_file_one_line_error(ros_env, tmp_path, key, value, words):
+    import subprocess
+    from ros_harness import NODE_EXE, REPO
+    f = tmp_path / "bad.yaml"
+    f.write_text(f"railsim_node:\n  ros__parameters:\n    record_path: ''\n    {key}: {value}\n")
+    r = subprocess.run([str(NODE_EXE), "--ros-args", "--params-file", str(f)], env=ros_env[1], cwd=REPO,
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode != 0
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("railsim-node: error:"), r.stderr
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signal_stops_cleanly_and_closes_recording(probe, start_node, tmp_path, sig):
+    from rosgraph_msgs.msg import Clock
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    clock = probe.subscribe("/clock", Clock, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+    rec = tmp_path / "run.mcap"
+    node = start_node(duration_s=0.0, real_time_factor=0.0, record_path=str(rec))
+    assert probe.spin_until(lambda: clock and clock[-1].clock.nanosec > 5_000_000, 30), node.log()
+    node.signal(sig)
+    t0 = time.monotonic()
+    assert node.wait(10) == 0, node.log()
+    assert time.monotonic() - t0 < 1.0, node.log()
+    try:
+        from railsim_node.recording.reader import open_recording
+    except ImportError:
+        pytest.skip("railsim_node.recording not available")
+    r = open_recording(rec)  # a complete file: summary present
+    counts = {}
+    for m in r.messages():
+        counts[m.topic] = counts.get(m.topic, 0) + 1
+    assert counts.get(SAMPLE_TOPIC, 0) > 10 and counts.get("/railsim/scenario") == 1
