@@ -8,7 +8,9 @@
 Modes (`for_mode`; combine with "," or "+", e.g. "spawn,save"):
   off      nothing (for_mode returns None)
   save     write an .rrd (default path recordings/<scenario>-<UTC time>.rrd); the headless default
-  spawn    start a native rerun viewer listening on 127.0.0.1:<port> and stream to it
+  spawn    start a native rerun viewer (its gRPC server on `bind`:`port`, default 127.0.0.1:9876;
+           if something already listens there, stream to it) and stream to it; the viewer stays
+           open after the run
   connect  stream to a running viewer or server at `url` (gRPC, default rerun+http://127.0.0.1:9876/proxy)
   serve    host a gRPC server on `bind` (default 127.0.0.1, never all interfaces unless asked) and
            `port`; viewers connect with `rerun <sink.server_uri>`
@@ -82,7 +84,7 @@ class RerunSink:
                 f"{sim.scenario.name}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}.rrd")
         outputs = Outputs(save_path=save,
                           connect_url=(url or DEFAULT_URL) if "connect" in modes else None,
-                          spawn="spawn" in modes, spawn_port=port,
+                          spawn="spawn" in modes, spawn_port=port, spawn_bind=bind,
                           serve_bind=bind if "serve" in modes else None, serve_port=port)
         return cls(None, sim, outputs=outputs, settings=settings, min_batch_frames=min_batch_frames)
 

@@ -195,6 +195,7 @@ class Outputs:
     connect_url: str | None = None  # stream to a running viewer/server (gRPC)
     spawn: bool = False  # start a native viewer and stream to it
     spawn_port: int = 9876
+    spawn_bind: str = "127.0.0.1"  # where the spawned viewer's gRPC server listens
     serve_bind: str | None = None  # host a gRPC server (e.g. "127.0.0.1")
     serve_port: int = 9876
 
@@ -224,6 +225,7 @@ class Scene:
         self._field_counter = 0  # snapshots seen, for frame_every
         self._vehicle_ref: np.ndarray | None = None
         self._server_uri: str | None = None
+        self._viewer: Viewer | None = None
         self._attach(outputs)
         self._log_static()
 
@@ -235,12 +237,7 @@ class Scene:
             Path(out.save_path).parent.mkdir(parents=True, exist_ok=True)
             sinks.append(rr.FileSink(str(out.save_path)))
         if out.spawn:
-            from rerun_bindings import spawn as _spawn  # the SDK's own spawner, with an explicit path
-
-            _spawn(port=out.spawn_port, memory_limit="75%", server_memory_limit="1GiB",
-                   hide_welcome_screen=True, detach_process=True, executable_name="rerun",
-                   executable_path=_rerun_executable(), extra_env=[("RERUN_APP_ONLY", "true")],
-                   headless=False)
+            self._viewer = spawn_viewer(out.spawn_port, out.spawn_bind)
             sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{out.spawn_port}/proxy"))
         if out.connect_url:
             sinks.append(rr.GrpcSink(out.connect_url))
@@ -444,6 +441,24 @@ def free_port(bind: str = "127.0.0.1") -> int:
     with socket.socket() as s:
         s.bind((bind, 0))
         return int(s.getsockname()[1])
+
+
+def _listening(host: str, port: int) -> bool:
+    import socket
+
+    try:
+        with socket.create_connection((host, port), timeout=0.3):
+            return True
+    except OSError:
+        return False
+
+
+def spawn_viewer(port: int, bind: str = "127.0.0.1") -> "Viewer | None":
+    """A native viewer for live watching, left running after the run (like rr.spawn). If something
+    already listens on the port (a viewer the user opened), stream to that one instead."""
+    if _listening("127.0.0.1", port):
+        return None
+    return Viewer(headless=False, port=port, bind=bind)
 
 
 class Viewer:

@@ -38,12 +38,20 @@ def run_sim():
 
 
 @pytest.fixture(scope="session")
-def short_run(short_scenario, tmp_path_factory):
-    """(rrd path, all samples concatenated, Simulation) of the default scene settings."""
+def short_files(short_scenario, tmp_path_factory):
+    """One run written both ways: (rrd path, mcap path, all samples concatenated, Simulation)."""
+    from railsim_node.recording.mcap_sink import McapSink
     from railsim_node.viz.rerun_sink import RerunSink
 
-    path = tmp_path_factory.mktemp("rrd") / "short.rrd"
+    d = tmp_path_factory.mktemp("short")
     sim = Simulation(short_scenario)
-    sink = RerunSink(path, sim)
-    block = run_with(sim, [sink])
-    return Path(path), block, sim
+    sinks = [RerunSink(d / "short.rrd", sim), McapSink(d / "short.mcap", sim)]
+    block = run_with(sim, sinks)
+    return d / "short.rrd", d / "short.mcap", block, sim
+
+
+@pytest.fixture(scope="session")
+def short_run(short_files):
+    """(rrd path, all samples concatenated, Simulation) of the default scene settings."""
+    rrd, _, block, sim = short_files
+    return rrd, block, sim

@@ -133,3 +133,27 @@ def test_serve_listens_on_localhost(short_scenario, tmp_path):
     finally:
         sink.close()
     verify(tmp_path / "s.rrd")
+
+
+def test_connect_streams_to_a_running_viewer(short_scenario, tmp_path):
+    """connect + save at once: a headless viewer (ours, on 127.0.0.1) receives the recording."""
+    import time
+
+    sim = Simulation(short_scenario)
+    try:
+        viewer = scene.Viewer(headless=True)
+    except RuntimeError as exc:  # pragma: no cover - machines without any Vulkan
+        pytest.skip(f"no headless viewer here: {exc}")
+    with viewer:
+        sink = RerunSink.for_mode("connect,save", sim, path=tmp_path / "c.rrd", url=viewer.url)
+        sink.write(sim.step(1000))
+        sink.close()
+        deadline = time.monotonic() + 20
+        while True:
+            state = viewer.client.get_state()
+            timelines = [tl for r in state.recordings for tl in r.timelines if tl.name == "sim_time"]
+            if timelines and timelines[0].end is not None and timelines[0].end >= 9e6:
+                break
+            assert time.monotonic() < deadline, state
+            time.sleep(0.2)
+    verify(tmp_path / "c.rrd")

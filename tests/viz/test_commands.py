@@ -1,0 +1,144 @@
+"""railsim view / snapshot / report on a short run recorded to MCAP."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from railsim_node.cli import main
+from railsim_node.viz import scene
+from railsim_node.viz.recording_data import load_recording
+from railsim_node.viz.report import make_report
+
+RERUN = str(Path(sys.executable).parent / "rerun")
+
+
+def rrd_column(path: Path, entity: str, component: str):
+    from rerun.chunk import RrdReader
+
+    times, values = [], []
+    for chunk in RrdReader(str(path)).store().stream().to_chunks():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        if component in rb.schema.names:
+            times.append(rb.column("sim_time").cast("int64").to_numpy())
+            values += rb.column(component).to_pylist()
+    t = np.concatenate(times)
+    order = np.argsort(t, kind="stable")
+    return t[order] * 1e-9, [values[i] for i in order]
+
+
+def independent_messages(mcap: Path, topic: str):
+    """(stamps, messages) decoded by mcap-ros2-support, not by our code."""
+    from mcap_ros2.reader import read_ros2_messages
+
+    msgs = [m.ros_msg for m in read_ros2_messages(str(mcap), topics=[topic])]
+    return np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs]), msgs
+
+
+@pytest.fixture(scope="module")
+def viewed(short_files, tmp_path_factory):
+    rrd = tmp_path_factory.mktemp("view") / "from_mcap.rrd"
+    assert main(["view", str(short_files[1]), "-o", str(rrd)]) == 0
+    return rrd
+
+
+def test_view_builds_the_same_scene(short_files, viewed):
+    live_rrd, mcap, block, _ = short_files
+    out = subprocess.run([RERUN, "rrd", "verify", str(viewed)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+    stamps, clouds = independent_messages(mcap, "/railsim/track/rail_profile")
+    rows = scene.rrd_entity_rows(viewed)
+    assert rows["/world/rail"] == len(clouds) == len(block.fields)
+    assert rows["/world/wheel_0"] == len(clouds)
+    assert rows["/plots/contact_force/wheel_0"] == len(block)
+    # The rail strips from the recording and from the live run are the same points.
+    t_rec, rail_rec = rrd_column(viewed, "/world/rail", "LineStrips3D:strips")
+    t_live, rail_live = rrd_column(live_rrd, "/world/rail", "LineStrips3D:strips")
+    np.testing.assert_allclose(t_rec, t_live, atol=1e-9)
+    np.testing.assert_allclose(t_rec, stamps, atol=1e-9)
+    for i in (0, int(np.argmax(block.fields.contact_normal_force_n[:, 0])), len(t_rec) - 1):
+        np.testing.assert_allclose(np.asarray(rail_rec[i][0]), np.asarray(rail_live[i][0]), atol=2e-6)
+    # The wheel turns the same way.
+    _, q_rec = rrd_column(viewed, "/world/wheel_0", "Transform3D:quaternion")
+    _, q_live = rrd_column(live_rrd, "/world/wheel_0", "Transform3D:quaternion")
+    np.testing.assert_allclose(np.asarray(q_rec)[:, 0], np.asarray(q_live)[:, 0], atol=1e-5)
+
+
+def test_recording_data_matches_the_run(short_files):
+    _, mcap, block, sim = short_files
+    data = load_recording(mcap)
+    assert data.observed_sleepers == list(sim.observed_sleepers)
+    np.testing.assert_allclose(data.series.time_s, block.time_s, atol=1e-9)
+    np.testing.assert_allclose(data.series.contact_normal_force_n, block.contact_normal_force_n, rtol=1e-9)
+    np.testing.assert_allclose(data.series.soil_acceleration_m_s2, block.soil_acceleration_m_s2, rtol=1e-9,
+                               atol=1e-9)
+    np.testing.assert_allclose(data.frames.rail_deflection_m, block.fields.rail_deflection_m, atol=1e-12)
+    np.testing.assert_allclose(data.frames.wheel_angle_rad, block.fields.wheel_angle_rad, atol=1e-9)
+
+
+def test_report_pngs_plot_the_files_data(short_files, tmp_path):
+    _, mcap, block, sim = short_files
+    out = tmp_path / "report"
+    assert main(["report", str(mcap), "-o", str(out)]) == 0
+    names = ["rail.png", "penetration.png", "contact_force.png", "accelerations.png"]
+    for n in names:
+        p = out / n
+        assert p.is_file() and p.stat().st_size > 10_000, n
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # The plotted lines are the file's data (decoded independently), in the labelled units.
+    data = load_recording(mcap, with_frames=False)
+    report = make_report(data.series, tmp_path / "again", observed_sleepers=data.observed_sleepers)
+    t, wrench = independent_messages(mcap, "/railsim/wheel_0/contact_force")
+    force = report.line("contact_force", "contact normal force")
+    np.testing.assert_allclose(force.x, t, atol=1e-9)
+    np.testing.assert_allclose(force.y, [m.wrench.force.z / 1e3 for m in wrench], rtol=1e-12)
+    t, rail = independent_messages(mcap, "/railsim/wheel_0/rail")
+    defl = report.line("rail", "rail deflection under the wheel")
+    np.testing.assert_allclose(defl.y, [-m.vector.x * 1e3 for m in rail], rtol=1e-12)  # z up -> down +
+    n = sim.observed_sleepers[0]
+    t, imu = independent_messages(mcap, f"/railsim/sleeper_{n}/soil_2/imu")
+    soil = report.line("accelerations", "soil acceleration", f"sleeper {n} soil layer 2")
+    np.testing.assert_allclose(soil.y, [-m.linear_acceleration.z for m in imu], rtol=1e-12)
+    assert report.impact_s == pytest.approx(0.0854, abs=2e-3)
+
+
+def _picture(path: Path) -> np.ndarray:
+    import matplotlib.image
+
+    return np.asarray(matplotlib.image.imread(str(path)))[..., :3]
+
+
+def test_snapshot_shows_the_scene(short_files, tmp_path):
+    rrd = short_files[0]
+    out = tmp_path / "snap"
+    try:
+        code = main(["snapshot", str(rrd), "--at", "0.05", "--at", "0.0855", "-o", str(out)])
+    except Exception as exc:  # pragma: no cover - machines without any Vulkan
+        if "graphics adapter" in str(exc):
+            pytest.skip("no Vulkan adapter (install mesa-vulkan-drivers)")
+        raise
+    assert code == 0
+    pngs = sorted(out.glob("*.png"))
+    assert [p.name for p in pngs] == ["scene_t0.050000s.png", "scene_t0.085500s.png"]
+    a, b = (_picture(p) for p in pngs)
+    assert a.shape[0] > 300 and a.shape[1] > 500
+    # Not blank: the background is near-black; a good part of the picture is the scene.
+    lit = (a.max(axis=2) > 0.2).mean()
+    assert lit > 0.1, lit
+    assert a.std() > 0.05
+    # The wheel outline (red) and the sleepers (grey) are drawn.
+    red = (a[..., 0] > 0.5) & (a[..., 1] < 0.3) & (a[..., 2] < 0.3)
+    assert red.sum() > 200
+    # The scene moves between the two times (wheel travelled ~1 m, the flat came round).
+    assert np.abs(a - b).mean() > 0.005
+
+
+def test_snapshot_rejects_times_outside_the_run(short_files, tmp_path, capsys):
+    assert main(["snapshot", str(short_files[0]), "--at", "5", "-o", str(tmp_path)]) == 2
+    assert "outside" in capsys.readouterr().err
