@@ -51,7 +51,7 @@ wheel:
   radius_m: 0.495                       # R_W
   youngs_modulus_pa: 210.0e9            # E_W
   poisson_ratio: 0.30                   # nu_W
-  harmonics: 512                        # open: Fourier harmonics of R(phi)
+  harmonics: 1024                       # open: Fourier harmonics of R(phi)
   flats:
     - {length_m: 0.1, angle_deg: 0.0, shape: sharp, depth_m: 0.0}
   first_flat_contact_time_s: 0.08302    # the paper's first flat contact

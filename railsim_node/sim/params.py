@@ -222,7 +222,7 @@ class WheelParams(_Validated):
     radius_m: float = num(0.495, 0.2, 1.0, doc="R_W")
     youngs_modulus_pa: float = num(210e9, 1e9, 1e12, doc="E_W")
     poisson_ratio: float = num(0.30, 0.0, 0.49, doc="nu_W")
-    harmonics: int = num(512, 1, 8192, doc="Fourier harmonics of R(phi)")
+    harmonics: int = num(1024, 1, 8192, doc="Fourier harmonics of R(phi)")
     flats: tuple[Flat, ...] = (Flat(),)
     first_flat_contact_time_s: float = num(0.08302, 0.0, 1e6,
                                            doc="time the first flat's leading edge reaches the rail")
