@@ -50,10 +50,12 @@ class RerunSink:
     `path` (an .rrd file) is the offline case; `outputs` (scene.Outputs) replaces it for live modes.
     `settings` (scene.SceneSettings) sets the exaggeration, force arrow scale and frame decimation.
     `min_batch_frames`: blocks are buffered until this many track snapshots are pending, so a node
-    stepping in small chunks still logs in batches (1 = log every block as it comes)."""
+    stepping in small chunks still logs in batches (1 = log every block as it comes). Default 20
+    snapshots = 10 ms of sim time at 2 kHz (benchmarks/bench_rerun.py: with 1 ms blocks this cuts the
+    sink's cost about 7x)."""
 
     def __init__(self, path: str | Path | None, sim, *, outputs: Outputs | None = None,
-                 settings: SceneSettings | None = None, min_batch_frames: int = 1,
+                 settings: SceneSettings | None = None, min_batch_frames: int = 20,
                  recording_id: str | None = None):
         if outputs is None:
             if path is None:
@@ -64,6 +66,7 @@ class RerunSink:
         self.min_batch_frames = max(1, int(min_batch_frames))
         self._pending: list = []
         self._pending_frames = 0
+        self._pending_samples = 0
         # Vehicle displacements of the latest sample, carried over to interpolate across blocks.
         st = sim.track_state()
         self._last_t = np.array([st.time_s])
@@ -103,13 +106,15 @@ class RerunSink:
             return
         self._pending.append(block)
         self._pending_frames += len(block.fields)
-        if self._pending_frames >= self.min_batch_frames:
+        self._pending_samples += len(block)
+        # Enough snapshots, or (runs without snapshots) enough samples for the plots.
+        if self._pending_frames >= self.min_batch_frames or self._pending_samples >= 5 * self.min_batch_frames:
             self._flush()
 
     def _flush(self) -> None:
         if not self._pending:
             return
-        blocks, self._pending, self._pending_frames = self._pending, [], 0
+        blocks, self._pending, self._pending_frames, self._pending_samples = self._pending, [], 0, 0
         block = blocks[0] if len(blocks) == 1 else type(blocks[0]).concatenate(blocks)
         t = np.concatenate([self._last_t, block.time_s])
         u = np.concatenate([self._last_u, block.vehicle_displacement_m])
