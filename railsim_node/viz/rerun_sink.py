@@ -15,6 +15,9 @@ Modes (`for_mode`; combine with "," or "+", e.g. "spawn,save"):
   serve    host a gRPC server on `bind` (default 127.0.0.1, never all interfaces unless asked) and
            `port`; viewers connect with `rerun <sink.server_uri>`
 All of them can be combined (rerun tees one recording into several sinks).
+
+Sim time must not go back within one sink: after `sim.reset()` close the sink and open a new one
+(a fresh default path and, for live modes, a fresh recording that the viewer shows beside the old).
 """
 
 from __future__ import annotations
@@ -29,6 +32,15 @@ from .scene import Outputs, Scene, SceneGeometry, SceneSettings
 
 MODES = ("off", "save", "spawn", "connect", "serve")
 DEFAULT_URL = "rerun+http://127.0.0.1:9876/proxy"
+
+
+def _fresh_path(directory: Path, name: str) -> Path:
+    """recordings/<scenario>-<UTC time>.rrd, never an existing file (a node reset within the same second)."""
+    stem = f"{name}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}"
+    path, n = directory / f"{stem}.rrd", 1
+    while path.exists():
+        path, n = directory / f"{stem}-{n}.rrd", n + 1
+    return path
 
 
 def parse_modes(mode: str | list[str] | tuple[str, ...]) -> set[str]:
@@ -83,8 +95,7 @@ class RerunSink:
             return None
         save = None
         if "save" in modes:
-            save = Path(path) if path else Path(recordings_dir) / (
-                f"{sim.scenario.name}-{time.strftime('%Y%m%d-%H%M%S', time.gmtime())}.rrd")
+            save = Path(path) if path else _fresh_path(Path(recordings_dir), sim.scenario.name)
         outputs = Outputs(save_path=save,
                           connect_url=(url or DEFAULT_URL) if "connect" in modes else None,
                           spawn="spawn" in modes, spawn_port=port, spawn_bind=bind,

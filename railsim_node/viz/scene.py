@@ -30,6 +30,7 @@ Timeline: "sim_time" (duration, seconds).
 from __future__ import annotations
 
 import math
+import uuid
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable, Sequence
@@ -91,6 +92,14 @@ class SceneSettings:
             raise ValueError(f"frame_every: {self.frame_every} must be at least 1")
 
 
+def _scenario_key(sc) -> str:
+    import hashlib
+
+    from ..sim import scenario_to_yaml
+
+    return hashlib.sha256(scenario_to_yaml(sc).encode()).hexdigest()[:12]
+
+
 def _chain_columns(sc) -> tuple[int, int, int]:
     return (0, 1, 3) if sc.vehicle.contact_mass_kg > 0 else (1, 2, 3)
 
@@ -114,6 +123,7 @@ class SceneGeometry:
     # mass): car body, bogie, and the mass that carries the wheel rim.
     chain_columns: tuple[int, int, int] = (0, 1, 3)
     name: str = "railsim"
+    scenario_key: str = ""  # short hash of the scenario: the recording id of files
 
     @property
     def n_wheels(self) -> int:
@@ -132,6 +142,7 @@ class SceneGeometry:
             focus_x_m=_first_contact_x(sc),
             chain_columns=_chain_columns(sc),
             name=sc.name,
+            scenario_key=_scenario_key(sc),
         )
 
     @classmethod
@@ -156,6 +167,7 @@ class SceneGeometry:
             focus_x_m=_first_contact_x(sc),
             chain_columns=_chain_columns(sc),
             name=sc.name,
+            scenario_key=_scenario_key(sc),
         )
 
 
@@ -179,9 +191,9 @@ def blueprint(geometry: SceneGeometry, settings: SceneSettings) -> rrb.Blueprint
                          auto_layout=False, auto_views=False)
 
 
-def new_recording(name: str, recording_id: str | None = None) -> rr.RecordingStream:
+def new_recording(recording_id: str) -> rr.RecordingStream:
     """A recording stream with no wall-clock data in it (deterministic files)."""
-    rec = rr.RecordingStream(APP_ID, recording_id=recording_id or f"railsim-{name}", send_properties=False)
+    rec = rr.RecordingStream(APP_ID, recording_id=recording_id, send_properties=False)
     rec.set_log_time_enabled(False)
     rec.set_log_tick_enabled(False)
     return rec
@@ -219,7 +231,12 @@ class Scene:
         self.geometry = geometry
         self.settings = settings or SceneSettings()
         self.outputs = outputs
-        self.rec = new_recording(geometry.name, recording_id)
+        if recording_id is None:
+            # Files: the same scenario gives the same id (deterministic); live streams: a fresh id
+            # per run, so a viewer shows runs side by side instead of merging them.
+            live = outputs.spawn or outputs.connect_url or outputs.serve_bind
+            recording_id = str(uuid.uuid4()) if live else f"{geometry.name}-{geometry.scenario_key}"
+        self.rec = new_recording(recording_id)
         self.frames_logged = 0
         self.samples_logged = 0
         self._field_counter = 0  # snapshots seen, for frame_every
@@ -533,7 +550,7 @@ class Viewer:
 
 def screenshots(rrd_path: Path, times_s: Sequence[float], out_dir: Path, *,
                 window_size: tuple[int, int] = (1280, 720), view_name: str = "track",
-                whole_window: bool = False) -> list[Path]:
+                whole_window: bool = False, settle_s: float = 1.5) -> list[Path]:
     """PNG pictures of the 3D view of `rrd_path` at sim times `times_s`, rendered headless.
 
     One headless viewer opens the file once; for each time it moves the time cursor (paused) and
@@ -556,8 +573,11 @@ def screenshots(rrd_path: Path, times_s: Sequence[float], out_dir: Path, *,
             time.sleep(0.1)
         store = result.store_ids[0] if result.store_ids else None
         view_id = next(v.view_id for v in state.views if v.name == view_name)
-        for t in times_s:
+        for i, t in enumerate(times_s):
             client.set_time(TIMELINE, duration=float(t), play_state="paused", recording=store)
+            # The plots fit their axes with a short animation, and chunks load on demand: let the
+            # first picture settle longer.
+            time.sleep(settle_s if i == 0 else 0.3)
             path = (out_dir / f"scene_t{float(t):.6f}s.png").resolve()
             client.save_screenshot(str(path), view_id=None if whole_window else view_id)
             written.append(path)

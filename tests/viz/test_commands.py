@@ -142,3 +142,17 @@ def test_snapshot_shows_the_scene(short_files, tmp_path):
 def test_snapshot_rejects_times_outside_the_run(short_files, tmp_path, capsys):
     assert main(["snapshot", str(short_files[0]), "--at", "5", "-o", str(tmp_path)]) == 2
     assert "outside" in capsys.readouterr().err
+
+
+def test_snapshot_of_a_recording(short_files, tmp_path):
+    """An .mcap goes through the same scene (built in a temporary .rrd) into the picture."""
+    out = tmp_path / "snap"
+    try:
+        code = main(["snapshot", str(short_files[1]), "--at", "0.0835", "--whole-window", "-o", str(out)])
+    except Exception as exc:  # pragma: no cover - machines without any Vulkan
+        if "graphics adapter" in str(exc):
+            pytest.skip("no Vulkan adapter (install mesa-vulkan-drivers)")
+        raise
+    assert code == 0
+    a = _picture(out / "scene_t0.083500s.png")
+    assert (a.max(axis=2) > 0.2).mean() > 0.1 and a.std() > 0.05
