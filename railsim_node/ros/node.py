@@ -27,9 +27,11 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
+                              ParameterException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rclpy._rclpy_pybind11 import RCLError
 from std_srvs.srv import Trigger
 
@@ -40,7 +42,9 @@ from .params import (DEFAULT_RECORD_PATH, NODE_SETTINGS, REBUILD, SCENARIO_KEYS,
 from .topics import load_topic_map
 
 NODE_NAME = "railsim_node"
-WARMUP_STEPS = 200
+WARMUP_STEPS = 1000
+BUDGET_BIAS = 1.1  # chunks sized a little over the period: no idle gap when running flat out
+COST_EMA = 0.5
 RATE_WINDOW_S = 2.0
 BEHIND_TICKS_TO_LOG = 3  # consecutive capped chunks before "cannot keep up" is logged (not the warm-up)
 
@@ -70,16 +74,20 @@ class RailsimNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._build(scenario)
         self._make_publishers()
-        self._recorder = None
+        self._recorder = self._rerun = None
         self._record_count = 0
-        self._open_recorder()
-        self._rerun = None
-        self._open_rerun()
+        try:
+            self._open_recorder()
+            self._open_rerun()
+        except BaseException:
+            self.close_sinks()  # a half-made start must not leave an unfinished file
+            raise
         self.state = "paused" if p("start_paused") else "running"
         self.done = False
         self.exit_code = 0
         self._behind_logged = False
         self._behind_ticks = 0
+        self._run_t0, self._run_sim0 = None, 0.0  # start of the current run (wall, sim), for the overall factor
         self._anchor_wall = None  # set on the first tick
         self._anchor_steps = 0
         self._rates = deque()  # (wall, sim time) for the achieved factor
@@ -104,12 +112,26 @@ class RailsimNode(Node):
 
     def _declare(self) -> None:
         for s in NODE_SETTINGS:
-            self.declare_parameter(s.name, s.default, _descriptor(s.description, s.range))
+            self._declare_one(s.name, s.default, s.description, s.range)
         p = self._p
         base = build_scenario(p("scenario_file"), p("scenario_set"), {})
         defaults = scenario_defaults(base)
         for name, (key, kind, rng, text) in SCENARIO_KEYS.items():
-            self.declare_parameter(name, defaults[name], _descriptor(f"{text} (scenario key {key})", rng))
+            self._declare_one(name, defaults[name], f"{text} (scenario key {key})", rng)
+
+    def _declare_one(self, name, default, description, rng) -> None:
+        """declare_parameter, with rclpy's range/type errors turned into one line naming the key."""
+        try:
+            self.declare_parameter(name, default, _descriptor(description, rng))
+        except InvalidParameterValueException:
+            given = self._parameter_overrides.get(name)
+            value = given.value if given is not None else default
+            raise ParameterError(f"parameter {name}: {value!r} is outside the allowed range "
+                                 f"[{rng[0]:g}, {rng[1]:g}]") from None
+        except InvalidParameterTypeException:
+            given = self._parameter_overrides.get(name)
+            raise ParameterError(f"parameter {name}: {given.value if given else '?'!r} has the wrong type; "
+                                 f"expected {type(default).__name__}") from None
 
     def _p(self, name: str):
         return self.get_parameter(name).value
@@ -155,10 +177,12 @@ class RailsimNode(Node):
         that must be fast (also: at reset after a physical parameter changed)."""
         self.sim = Simulation(scenario)
         self.builder = MessageBuilder(self.sim, self.topic_map)
+        self.builder.messages(self.sim.step(WARMUP_STEPS // 10))  # loads the compiled kernel
         started = time.perf_counter()
         block = self.sim.step(WARMUP_STEPS)
-        self.builder.messages(block)
-        self._cost_per_step = 1.5 * (time.perf_counter() - started) / WARMUP_STEPS
+        for _, msg, _ in self.builder.messages(block):
+            serialize_message(msg)  # about what publishing costs
+        self._cost_per_step = (time.perf_counter() - started) / WARMUP_STEPS
         self.sim.reset()
         self.builder.reset()
 
@@ -198,8 +222,10 @@ class RailsimNode(Node):
         if not mode or mode == "off":
             return
         from ..viz.rerun_sink import RerunSink  # issue 6; ValueError on a bad mode (caught in main)
-        self._rerun = RerunSink.for_mode(mode, self.sim, path=self._p("rerun_path") or None,
-                                         url=self._p("rerun_url") or None)
+        path = self._p("rerun_path") or None
+        if path is None and self._recorder is not None:  # pair it with the recording: same name, .rrd
+            path = self._recorder.paths[0].with_suffix(".rrd")
+        self._rerun = RerunSink.for_mode(mode, self.sim, path=path, url=self._p("rerun_url") or None)
 
     def close_sinks(self) -> None:
         for sink in (self._recorder, self._rerun):
@@ -232,9 +258,11 @@ class RailsimNode(Node):
         now = time.monotonic()
         if self._anchor_wall is None:
             self._reanchor(now)
+        if self._run_t0 is None:
+            self._run_t0, self._run_sim0 = now, self.sim.time_s
         rtf = float(self._p("real_time_factor"))
         period = float(self._p("chunk_period_s"))
-        budget = max(1, int(period / self._cost_per_step))
+        budget = max(1, int(BUDGET_BIAS * period / self._cost_per_step))
         if rtf > 0:
             target = self._anchor_steps + int(rtf * (now - self._anchor_wall) / self.sim.dt_s)
             want = target - self.sim.steps
@@ -280,7 +308,7 @@ class RailsimNode(Node):
         core = self.sim.wall_time_s - core0
         self._publish_block(block)
         wall = time.perf_counter() - started
-        self._cost_per_step = 0.7 * self._cost_per_step + 0.3 * (wall / n)
+        self._cost_per_step = (1 - COST_EMA) * self._cost_per_step + COST_EMA * (wall / n)
         self._last_chunk = dict(steps=n, wall_s=wall, core_s=core,
                                 newton_max=int(block.newton_iterations.max()) if len(block) else 0,
                                 in_contact=bool(len(block) == 0 or block.contact_normal_force_n[-1].min() > 0))
@@ -313,6 +341,13 @@ class RailsimNode(Node):
             if self._recorder is not None:
                 self._recorder.write(topic, msg, t_ns)
 
+    def run_factor(self) -> float:
+        """Sim time per wall time since the node last started running (start, resume, reset)."""
+        if self._run_t0 is None:
+            return 0.0
+        wall = time.monotonic() - self._run_t0
+        return (self.sim.time_s - self._run_sim0) / wall if wall > 0 else 0.0
+
     def achieved_factor(self) -> float:
         if len(self._rates) < 2:
             return 0.0
@@ -337,6 +372,7 @@ class RailsimNode(Node):
             "sim_time_s": f"{self.sim.time_s:.9f}",
             "real_time_factor_target": f"{rtf:g}",
             "real_time_factor_achieved": f"{achieved:.6g}",
+            "real_time_factor_run": f"{self.run_factor():.6g}",
             "chunk_steps": str(c["steps"]),
             "chunk_sim_s": f"{c['steps'] * self.sim.dt_s:.6g}",
             "chunk_wall_s": f"{c['wall_s']:.6g}",
@@ -362,7 +398,8 @@ class RailsimNode(Node):
         s = self.sim.summary()
         self.get_logger().info(
             f"done: {self.sim.time_s:.6f} s simulated; peak contact force {s['peak_contact_force_n'] / 1e3:.2f} kN "
-            f"at {s['peak_contact_force_time_s']:.5f} s; achieved real-time factor {self.achieved_factor():.4g}")
+            f"at {s['peak_contact_force_time_s']:.5f} s; real-time factor {self.run_factor():.6g} over the run "
+            f"({self.achieved_factor():.4g} over the last {RATE_WINDOW_S:g} s; core alone {s['real_time_factor']:.6g})")
         if self._p("exit_on_done"):
             self.done = True
 
@@ -387,6 +424,7 @@ class RailsimNode(Node):
         self.state = "running"
         self._reanchor(time.monotonic())
         self._rates.clear()
+        self._run_t0 = None
         response.success, response.message = True, f"resumed at t = {self.sim.time_s:.6f} s"
         return response
 
@@ -434,6 +472,7 @@ class RailsimNode(Node):
         self.state = "paused" if was in ("paused", "done", "failed") else "running"
         self._reanchor(time.monotonic())
         self._rates.clear()
+        self._run_t0 = None
         self._publish_block(self.sim.step(0))  # the scenario again
         self._publish_clock()
         self._publish_diagnostics()

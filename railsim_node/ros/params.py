@@ -74,7 +74,8 @@ NODE_SETTINGS = [
                 "sim time between flushed chunks, s (bounds the loss after a crash)", (0.001, 1e4)),
     NodeSetting("rerun", "off", "rerun 3D view: off | save | spawn | connect | serve, combined with ',' "
                                 "(e.g. 'spawn,save') (start-up only)"),
-    NodeSetting("rerun_path", "", "the .rrd file for rerun=save; '' = recordings/<scenario>-<utc>.rrd"),
+    NodeSetting("rerun_path", "", "the .rrd file for rerun=save; '' = the recording's name with .rrd "
+                                  "(or recordings/<scenario>-<utc>.rrd without a recording)"),
     NodeSetting("rerun_url", "", "viewer URL for rerun=connect; '' = rerun+http://127.0.0.1:9876/proxy"),
 ]
 

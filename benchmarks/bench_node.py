@@ -1,0 +1,139 @@
+"""What the ROS node costs over the bare core, on the same scenario (run by hand, not a test).
+
+    .venv/bin/python benchmarks/bench_node.py [--duration 0.05] [--repeat 3] [--set KEY=VALUE ...]
+                                              [--record] [--subscriber]
+
+1. core:  Simulation.step() in chunks to the duration (nothing else), best of --repeat.
+2. node:  railsim-node in a subprocess, real_time_factor 0 (as fast as possible), recording off;
+          its "real-time factor ... over the run" (sim time / wall time from the first chunk to
+          done), best of --repeat. --record adds a run with the MCAP recording on; --subscriber
+          a run with a second process subscribed to every topic.
+3. where the node's time goes, per output sample, measured in this process: building the
+   messages (MessageBuilder.messages) and publishing them (rclpy, no subscriber).
+Target (issue 3): node <= 15 % over the core at the default output rates.
+Runs alternate core / node so that load from other processes hits both alike.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+NODE_EXE = Path(sys.executable).with_name("railsim-node")
+CHUNK_STEPS = 3000
+
+
+def core_factor(overrides: list[str]) -> float:
+    from railsim_node.sim import Simulation, load_scenario
+    sim = Simulation(load_scenario(None, overrides))
+    sim.step(100)
+    sim.reset()
+    total = int(round(sim.scenario.solver.duration_s / sim.dt_s))
+    t0 = time.perf_counter()
+    while sim.steps < total:
+        sim.step(min(CHUNK_STEPS, total - sim.steps))
+    return sim.time_s / (time.perf_counter() - t0)
+
+
+def node_factor(overrides: list[str], env: dict, record: Path | None = None, subscriber: bool = False) -> float:
+    args = [str(NODE_EXE), "--ros-args", "-p", "real_time_factor:=0.0", "-p",
+            f"record_path:={record if record else chr(39) * 2}", "-p", f"scenario_set:={'; '.join(overrides)}"]
+    sub = None
+    if subscriber:
+        sub = subprocess.Popen([sys.executable, str(REPO / "examples" / "ros_subscriber.py"), "--all", "--quiet"],
+                               env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(2.0)
+    try:
+        out = subprocess.run(args, env=env, capture_output=True, text=True, timeout=3600)
+    finally:
+        if sub is not None:
+            sub.terminate()
+            sub.wait()
+    m = re.search(r"real-time factor ([0-9.eE+-]+) over the run", out.stdout + out.stderr)
+    if out.returncode != 0 or not m:
+        raise RuntimeError(f"railsim-node failed ({out.returncode}):\n{out.stdout}\n{out.stderr}")
+    return float(m.group(1))
+
+
+def breakdown(overrides: list[str], domain: int) -> dict:
+    import rclpy
+    from railsim_node.ros.messages import MessageBuilder
+    from railsim_node.ros.node import message_class
+    from railsim_node.ros.topics import load_topic_map
+    from railsim_node.sim import Simulation, load_scenario
+    sim = Simulation(load_scenario(None, overrides))
+    builder = MessageBuilder(sim, load_topic_map())
+    sim.step(100)
+    t0 = time.perf_counter()
+    block = sim.step(20000)
+    core = time.perf_counter() - t0
+    builder.messages(block)
+    t0 = time.perf_counter()
+    msgs = builder.messages(block)
+    build = time.perf_counter() - t0
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node("bench_pub", context=ctx)
+    qos = builder.qos()
+    pubs = {t: node.create_publisher(message_class(ty), t, qos[t]) for t, ty in builder.topic_types().items()}
+    t0 = time.perf_counter()
+    for topic, msg, _ in msgs:
+        pubs[topic].publish(msg)
+    publish = time.perf_counter() - t0
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+    n = len(block)
+    return {"samples": n, "messages": len(msgs), "core_us_per_sample": 1e6 * core / n,
+            "build_us_per_sample": 1e6 * build / n, "publish_us_per_sample": 1e6 * publish / n,
+            "build_us_per_message": 1e6 * build / len(msgs), "publish_us_per_message": 1e6 * publish / len(msgs)}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=0.05, help="simulated seconds per run (default 0.05)")
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--record", action="store_true", help="also run the node with its MCAP recording on")
+    ap.add_argument("--subscriber", action="store_true", help="also run with a subscriber process on every topic")
+    ap.add_argument("--json", type=Path, help="write the figures here")
+    a = ap.parse_args()
+    overrides = [f"solver.duration_s={a.duration}"] + a.overrides
+    domain = 90 + os.getpid() % 10
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    cores, nodes = [], []
+    for i in range(a.repeat):
+        cores.append(core_factor(overrides))
+        nodes.append(node_factor(overrides, env))
+        print(f"run {i + 1}: core {cores[-1]:.5f}, node {nodes[-1]:.5f}", flush=True)
+    res = {"scenario_overrides": overrides, "core_factor": max(cores), "node_factor": max(nodes),
+           "core_runs": cores, "node_runs": nodes}
+    res["node_overhead_pct"] = 100 * (res["core_factor"] / res["node_factor"] - 1)
+    if a.record:
+        with tempfile.TemporaryDirectory() as d:
+            res["node_record_factor"] = max(node_factor(overrides, env, record=Path(d) / "b.mcap")
+                                            for _ in range(a.repeat))
+        res["node_record_overhead_pct"] = 100 * (res["core_factor"] / res["node_record_factor"] - 1)
+    if a.subscriber:
+        res["node_subscriber_factor"] = max(node_factor(overrides, env, subscriber=True) for _ in range(a.repeat))
+        res["node_subscriber_overhead_pct"] = 100 * (res["core_factor"] / res["node_subscriber_factor"] - 1)
+    res["breakdown"] = breakdown(overrides, domain)
+    print(json.dumps(res, indent=2))
+    if a.json:
+        a.json.write_text(json.dumps(res, indent=2) + "\n")
+    ok = res["node_overhead_pct"] <= 15.0
+    print(f"node costs {res['node_overhead_pct']:.1f} % over the core (target <= 15 %): {'OK' if ok else 'OVER'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

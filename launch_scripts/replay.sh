@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# Replay a recording onto ROS 2 (sim time on /clock), e.g. for detection software or RViz:
+#   bash launch_scripts/replay.sh recordings/paper_2014-20260101-120000.mcap [--rate 0.1] [--loop]
+# Relies on `railsim replay` (railsim_node/commands, issue 4): recorded QoS, timing by log_time,
+# --rate, --loop, --start-offset, --playback-duration, --topics/--exclude-topics, --clock [HZ],
+# --start-paused with ~/pause ~/resume ~/step services. Defaults here: --clock (publish /clock,
+# so subscribers can run with use_sim_time:=true) and --delay 1 (lets subscribers connect).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash launch_scripts/setup.sh
+if [ $# -lt 1 ]; then
+  echo "usage: bash launch_scripts/replay.sh FILE.mcap [railsim replay options]" >&2
+  exit 2
+fi
+exec .venv/bin/railsim replay --clock --delay 1 "$@"
