@@ -110,7 +110,7 @@ def surface_at(x_world, surf, surf_origin, surf_dx):
 def prepare_local(ufree, wheel_x, wheel_theta, window_origin, sections, tread_floor, tables, radii,
                   contact_dof, h, phi, rail_w, rail_t, surf, surf_origin, surf_dx, surf_max, gap_limit,
                   gap_r, gap_s, loc_of, loc_dofs, sec_n, sec_base, sec_tread, sec_loc, cand,
-                  delta_free, cand_idx, n_cand):
+                  delta_free, cand_idx, n_cand, bounds):
     """Contact geometry of the sections and the local DOF set, for the wheel positions given.
 
     A section is a candidate when its penetration under the displacements `ufree` (the free
@@ -120,9 +120,12 @@ def prepare_local(ufree, wheel_x, wheel_theta, window_origin, sections, tread_fl
     where even that floor is out of reach; only the remaining sections get the exact tread
     geometry. The local set holds each wheel's contact DOF, the DOFs of the elements under
     candidate sections and the hanging-sleeper pad DOFs; loc_of[dof] is the local index (reset by
-    `clear_local`). cand_idx[w, :n_cand[w]] lists the candidates. Returns the size of the set."""
+    `clear_local`). cand_idx[w, :n_cand[w]] lists the candidates. Each wheel's DOFs are contiguous,
+    bounds[w]..bounds[w + 1], the pads' after them (for the block Jacobian of `newton_local`).
+    Returns the size of the set."""
     m = 0
     n_sec = sections.size
+    bounds[0] = 0
     for w in range(wheel_x.size):
         cd = contact_dof[w]
         if loc_of[cd] < 0:
@@ -177,12 +180,14 @@ def prepare_local(ufree, wheel_x, wheel_theta, window_origin, sections, tread_fl
                         m += 1
                     sec_loc[w, j, k + 1] = loc_of[d]
         n_cand[w] = nc
+        bounds[w + 1] = m
     for g in range(gap_r.size):
         for d in (gap_r[g], gap_s[g]):
             if d >= 0 and loc_of[d] < 0:
                 loc_of[d] = m
                 loc_dofs[m] = d
                 m += 1
+    bounds[wheel_x.size + 1] = m
     return m
 
 
@@ -265,16 +270,16 @@ def local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand, w
 
 
 @njit(cache=True)
-def dense_solve(a, b, m):
-    """Solve a[:m,:m] x = b[:m] in place by Gaussian elimination with partial pivoting."""
-    for k in range(m):
+def dense_solve(a, b, lo, m):
+    """Solve a[lo:m, lo:m] x = b[lo:m] in place by Gaussian elimination with partial pivoting."""
+    for k in range(lo, m):
         p = k
         best = abs(a[k, k])
         for i in range(k + 1, m):
             if abs(a[i, k]) > best:
                 best, p = abs(a[i, k]), i
         if p != k:
-            for j in range(m):
+            for j in range(lo, m):
                 a[k, j], a[p, j] = a[p, j], a[k, j]
             b[k], b[p] = b[p], b[k]
         piv = a[k, k]
@@ -284,7 +289,7 @@ def dense_solve(a, b, m):
                 for j in range(k, m):
                     a[i, j] -= f * a[k, j]
                 b[i] -= f * b[k]
-    for k in range(m - 1, -1, -1):
+    for k in range(m - 1, lo - 1, -1):
         acc = b[k]
         for j in range(k + 1, m):
             acc -= a[k, j] * b[j]
@@ -307,11 +312,17 @@ def _residual(y, ystar, G, scale, phi, m, out):
 @njit(cache=True)
 def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand,
                  wheel_par, dt, static, gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn,
-                 loc_of, y, phi, jac, delta_out, force_out, resid, jmat, ytry, step):
+                 loc_of, y, phi, jac, delta_out, force_out, resid, jmat, ytry, step, bounds):
     """Solve R(y) = y - ystar - scale G phi(y) = 0 (R in metres) by Newton-Raphson with a
     backtracking line search, which keeps contact sections that switch on and off between
     iterations from making the iteration cycle. Returns the iteration count, -1 if the residual
-    did not fall below tol within max_iter iterations."""
+    did not fall below tol within max_iter iterations.
+
+    The Jacobian is taken block by block (each wheel's DOFs, then the pads'): wheels a metre and
+    more apart couple through K_eff^-1 only faintly, so this costs a few iterations at most on
+    trains while the residual, and so the converged answer, stays exact. From the eighth
+    iteration on the full Jacobian is used."""
+    n_blocks = bounds.size - 1
     for j in range(m):
         y[j] = ystar[j]
     local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand, wheel_par, dt, static,
@@ -321,14 +332,26 @@ def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, de
     if r0 < tol:
         return 0
     for it in range(1, max_iter + 1):
+        # J = I - scale G dphi/dy; dphi/dy is sparse (a 5x5 block per section's element and
+        # wheel, and the pads), so the product runs over its nonzeros only.
         for i in range(m):
             step[i] = -resid[i]
             for j in range(m):
-                acc = 0.0
-                for k in range(m):
-                    acc += G[i, k] * jac[k, j]
-                jmat[i, j] = (1.0 if i == j else 0.0) - scale * acc
-        dense_solve(jmat, step, m)
+                jmat[i, j] = 1.0 if i == j else 0.0
+        full = it >= 8
+        for k in range(m):
+            for j in range(m):
+                d = jac[k, j]
+                if d != 0.0:
+                    d *= scale
+                    for i in range(m):
+                        jmat[i, j] -= G[i, k] * d
+        if full:
+            dense_solve(jmat, step, 0, m)
+        else:
+            for blk in range(n_blocks):
+                if bounds[blk + 1] > bounds[blk]:
+                    dense_solve(jmat, step, bounds[blk], bounds[blk + 1])
         lam = 1.0
         for _ in range(12):
             for i in range(m):
@@ -378,6 +401,7 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
     upred = np.empty(n)
     vpred = np.empty(n)
     beta_dt2 = 1.0 / c0
+    lu_cost = lval.size + uval.size + 3 * n
     pred_a = dt * dt * 0.5 - beta_dt2
     pred_v = dt * (1.0 - gamma)
     ustar = np.empty(n)
@@ -391,6 +415,7 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
     cand = np.zeros((n_w, n_sec), dtype=np.bool_)
     cand_idx = np.empty((n_w, n_sec), dtype=np.int64)
     n_cand = np.zeros(n_w, dtype=np.int64)
+    bounds = np.zeros(n_w + 2, dtype=np.int64)
     G = np.empty((MAX_LOCAL, MAX_LOCAL))
     ystar = np.empty(MAX_LOCAL)
     y = np.empty(MAX_LOCAL)
@@ -440,7 +465,7 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
         m = prepare_local(ustar, wheel_x, wheel_theta, window_origin, sections, tread_floor, tables, radii,
                           contact_dof, h, phi_shear, rail_w, rail_t, surf, surf_origin, surf_dx, surf_max,
                           gap_limit, gap_r, gap_s, loc_of, loc_dofs, sec_n, sec_base, sec_tread,
-                          sec_loc, cand, delta_now, cand_idx, n_cand)
+                          sec_loc, cand, delta_now, cand_idx, n_cand, bounds)
         for i in range(m):
             di = loc_dofs[i]
             ystar[i] = ustar[di]
@@ -453,22 +478,34 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
         iters = newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, delta_prev,
                              cand_idx, n_cand, wheel_par, dt, False, gap_r, gap_s, gap_size, pad_k, pad_c, c1,
                              gap_dn, gap_vn, loc_of, y, phi, jac, delta_now, force_now, resid, jmat,
-                             ytry, nstep)
+                             ytry, nstep, bounds)
         if iters < 0:
             clear_local(m, loc_of, loc_dofs)
             return step, n_out, n_field, STATUS_NEWTON_FAILED
         iter_max_since_out = max(iter_max_since_out, iters)
         stats_g[G_NEWTON_TOTAL] += iters
         stats_g[G_NEWTON_MAX] = max(stats_g[G_NEWTON_MAX], iters)
-        # Full state at t_{n+1}.
-        for i in range(n):
-            u[i] = ustar[i]
+        # Full state at t_{n+1}: add the local forces' response, by the precomputed columns of
+        # K_eff^-1 when few DOFs carry force, else by a second solve (cheaper for many wheels).
+        n_active = 0
         for j in range(m):
             if phi[j] != 0.0:
-                col = cols[col_slot[loc_dofs[j]]]
-                f = scale * phi[j]
-                for i in range(n):
-                    u[i] += f * col[i]
+                n_active += 1
+        if n_active * n <= lu_cost:
+            for i in range(n):
+                u[i] = ustar[i]
+            for j in range(m):
+                if phi[j] != 0.0:
+                    col = cols[col_slot[loc_dofs[j]]]
+                    f = scale * phi[j]
+                    for i in range(n):
+                        u[i] += f * col[i]
+        else:
+            for j in range(m):
+                b[loc_dofs[j]] += scale * phi[j]
+            lu_solve(lptr, lidx, lval, uptr, uidx, uval, udiag, perm_r, perm_c, b, work, u)
+            for i in range(n):
+                u[i] += upred[i]
         for i in range(n):
             a[i] = c0 * (u[i] - upred[i])
             v[i] = vpred[i] + gamma * dt * a[i]

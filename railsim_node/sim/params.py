@@ -235,6 +235,49 @@ class WheelParams(_Validated):
                 raise ParameterError(f"flats.length_m: {f.length_m:g} must be below 1.5 * radius_m")
 
 
+@dataclass(frozen=True)
+class TrainWheel(_Validated):
+    """What differs on one wheel of a bogie, wagon or train (wheels counted from the front, 0 first)."""
+
+    index: int = 0
+    flats: tuple[Flat, ...] = ()
+    first_flat_contact_time_s: float = num(-1.0, -1.0, 1e6, doc="-1: wheel.first_flat_contact_time_s")
+    extra_load_n: float = num(0.0, -5e4, 5e5, doc="static force on the wheelset, down positive")
+
+
+@dataclass(frozen=True)
+class TrainParams(_Validated):
+    """Several wheels on the rail. ``single``: the paper's 1/8-car chain, one wheel. ``bogie``: two
+    wheelsets under a pitching bogie frame carrying a quarter car body. ``wagon``: a four-axle wagon
+    (pitching car body on two pitching bogies). ``train``: `wagons` such wagons in a row. The
+    masses and springs are Tab. 1's, shared out per rail as in the 1/8-car model (docs/model.md).
+    Leading wheel: `wheel.flats`; any wheel: `wheels` (which override wheel 0 too)."""
+
+    layout: Literal["single", "bogie", "wagon", "train"] = "single"
+    wagons: int = num(1, 1, 100)
+    axle_spacing_m: float = num(1.85, 1.0, 4.0, doc="wheelbase of a bogie (18-100 bogie: 1.85 m)")
+    bogie_spacing_m: float = num(8.65, 2.0, 30.0, doc="bogie pivot spacing (4-axle gondola: 8.65 m)")
+    wagon_length_m: float = num(13.92, 5.0, 40.0, doc="length over couplers (4-axle gondola: 13.92 m)")
+    wheels: tuple[TrainWheel, ...] = ()
+
+    def _check(self) -> None:
+        if not isinstance(self.wagons, int):
+            raise ParameterError("wagons: must be a whole number")
+        if self.bogie_spacing_m <= self.axle_spacing_m:
+            raise ParameterError("bogie_spacing_m: must exceed axle_spacing_m")
+        if self.wagon_length_m <= self.bogie_spacing_m + self.axle_spacing_m:
+            raise ParameterError("wagon_length_m: must exceed bogie_spacing_m + axle_spacing_m")
+        seen = set()
+        for w in self.wheels:
+            if w.index in seen:
+                raise ParameterError(f"wheels: wheel {w.index} is listed twice")
+            seen.add(w.index)
+
+    @property
+    def n_wheels(self) -> int:
+        return {"single": 1, "bogie": 2, "wagon": 4, "train": 4 * self.wagons}[self.layout]
+
+
 # --- contact, solver, output ------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -271,11 +314,16 @@ class Scenario(_Validated):
     track: TrackParams = TrackParams()
     vehicle: VehicleParams = VehicleParams()
     wheel: WheelParams = WheelParams()
+    train: TrainParams = TrainParams()
     contact: ContactParams = ContactParams()
     solver: SolverParams = SolverParams()
     output: OutputParams = OutputParams()
 
     def _check(self) -> None:
+        for w in self.train.wheels:
+            if not 0 <= w.index < self.train.n_wheels:
+                raise ParameterError(f"train.wheels.index: {w.index} is outside the allowed range "
+                                     f"[0, {self.train.n_wheels - 1}] for layout {self.train.layout}")
         top = 1.0 / self.solver.dt_s
         for name in ("rate_hz", "field_rate_hz"):
             rate = getattr(self.output, name)

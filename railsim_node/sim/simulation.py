@@ -12,6 +12,7 @@ lives in `SimState`. `simulation.py` is the only place that knows how the numba 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field, fields
@@ -23,13 +24,23 @@ import scipy.sparse.linalg as spla
 from . import integrator as ker
 from .contact import hertz_constant, hysteresis_factor, winkler_coefficient
 from .irregularity import RailShape, SurfaceTable
-from .params import ParameterError, Scenario
+from .params import ParameterError, Scenario, WheelParams
 from .track import LinearSystem, build_system, full_bays
-from .vehicle import chain_links, static_wheel_load_n
+from .vehicle import build_vehicle
 from .wheel import WheelProfile, initial_rotation_rad, flat_depth_m
 
 CHAIN_MAX = 4
 CONTACT_ZONE_MARGIN_M = 0.02
+
+
+def wheel_params(sc: Scenario) -> list[WheelParams]:
+    """Each wheel's parameters: `wheel` for all, its flats on the leading wheel, `train.wheels` overrides."""
+    wheels = [dataclasses.replace(sc.wheel, flats=sc.wheel.flats if i == 0 else ())
+              for i in range(sc.train.n_wheels)]
+    for w in sc.train.wheels:
+        t_first = w.first_flat_contact_time_s if w.first_flat_contact_time_s >= 0 else sc.wheel.first_flat_contact_time_s
+        wheels[w.index] = dataclasses.replace(sc.wheel, flats=w.flats, first_flat_contact_time_s=t_first)
+    return wheels
 
 
 class SimulationError(RuntimeError):
@@ -162,15 +173,20 @@ class Simulation:
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
         sc = scenario
-        self.vehicles = [sc.vehicle]  # one wheel per chain; trains extend this list
-        self.wheels = [sc.wheel]
-        self.n_wheels = len(self.vehicles)
-        self.static_wheel_load_n = np.array([static_wheel_load_n(v, sc.gravity_m_s2) for v in self.vehicles])
+        self.vehicle = build_vehicle(sc)
+        self.n_wheels = self.vehicle.n_wheels
+        self.wheels = wheel_params(sc)
+        self.wheel_offset_m = self.vehicle.wheel_offset_m
+        self.static_wheel_load_n = self.vehicle.static_wheel_loads_n()
         self._setup_wheels()
-        self._x_lo = (sc.track.window_sleepers // 2) * sc.track.sleeper_spacing_m
-        sweep = [(self._x_lo + self.sections_m[0], self._x_lo + sc.track.sleeper_spacing_m + self.sections_m[-1])]
-        self.system: LinearSystem = build_system(sc.rail, sc.track, self.vehicles, sc.gravity_m_s2,
-                                                 full_bays(sc.track, sweep))
+        # The window: window_sleepers // 2 bays ahead of the leading wheel and behind the last one.
+        bay = sc.track.sleeper_spacing_m
+        spread_bays = int(math.ceil(-self.wheel_offset_m.min() / bay))
+        self.track = dataclasses.replace(sc.track, window_sleepers=sc.track.window_sleepers + spread_bays)
+        self._x_lo = (sc.track.window_sleepers // 2 + spread_bays) * bay
+        sweep = [(self._x_lo + d + self.sections_m[0], self._x_lo + d + bay + self.sections_m[-1])
+                 for d in self.wheel_offset_m]
+        self.system: LinearSystem = build_system(sc.rail, self.track, self.vehicle, full_bays(self.track, sweep))
         self.dt_s = sc.solver.dt_s
         self.out_every = max(1, int(round(1.0 / (sc.output.rate_hz * self.dt_s))))
         self.output_rate_hz = 1.0 / (self.out_every * self.dt_s)
@@ -203,7 +219,7 @@ class Simulation:
         self.profiles = [WheelProfile.from_params(w) for w in self.wheels]
         self._tables = np.stack([p.table_m for p in self.profiles])
         self._radii = np.array([w.radius_m for w in self.wheels])
-        self._speed = np.array([v.speed_m_s for v in self.vehicles])
+        self._speed = np.full(self.n_wheels, sc.vehicle.speed_m_s)
         reach = max([f.length_m / 2 for w in self.wheels for f in w.flats] + [0.0])
         half_zone = reach + CONTACT_ZONE_MARGIN_M
         ds = sc.contact.section_length_m
@@ -211,8 +227,8 @@ class Simulation:
         self.sections_m = (np.arange(-n_half, n_half) + 0.5) * ds
         self._wheel_par = np.array([[winkler_coefficient(w, sc.rail) * ds, hysteresis_factor(sc.contact, load)]
                                     for w, load in zip(self.wheels, self.static_wheel_load_n)])
-        self._spin_par = np.array([[sc.contact.friction_coefficient, sc.contact.creep_saturation,
-                                    v.wheel_spin_inertia_kg_m2] for v in self.vehicles])
+        self._spin_par = np.tile([sc.contact.friction_coefficient, sc.contact.creep_saturation,
+                                  sc.vehicle.wheel_spin_inertia_kg_m2], (self.n_wheels, 1))
         # Lower bound of each section's tread height: a round wheel of the series' largest radius.
         r_max = np.array([p.radius_m + p.table_m.max() for p in self.profiles])
         self._tread_floor = self._radii[:, None] - np.sqrt(r_max[:, None] ** 2 - self.sections_m[None, :] ** 2)
@@ -225,9 +241,10 @@ class Simulation:
         n_sl = sc.track.window_sleepers
         x0 = sc.vehicle.start_position_m
         self._origin0 = math.floor(x0 / bay) * bay - self._x_lo
-        self._wheel_x0 = np.array([x0 - self._origin0])
+        self._wheel_x0 = x0 - self._origin0 + self.wheel_offset_m
         ahead = sys_.rail_length_m - (self._x_lo + bay)
-        if ahead < self.sections_m[-1] + 2 * bay or self._x_lo < -self.sections_m[0] + 2 * bay:
+        behind = self._wheel_x0.min()
+        if ahead < self.sections_m[-1] + 2 * bay or behind < -self.sections_m[0] + 2 * bay:
             raise ParameterError(f"track.window_sleepers: {n_sl} is too short for the contact zone; "
                                  f"allowed range [8, 2000] with at least 4 bays beyond the contact zone")
 
@@ -242,15 +259,17 @@ class Simulation:
         # Columns of K_eff^-1 for every DOF a nonlinear force can act on.
         dofs = self.system.dofs
         h = sys_.element_m
-        lo = self._x_lo + self.sections_m[0] - 2 * h
-        hi = self._x_lo + sys_.bay_m + self.sections_m[-1] + 2 * h
-        nodes = np.arange(max(0, int(lo / h)), min(dofs.n_nodes, int(hi / h) + 2))
-        if (dofs.rail_w[nodes] < 0).any():
-            raise ParameterError("track.full_bays: the full-FE zone does not cover the contact zone; "
-                                 "allowed range [1, 1000]")
-        need = [dofs.contact, dofs.rail_w[nodes], dofs.rail_theta[nodes]]
+        need = [dofs.contact]
+        for d in self.wheel_offset_m:
+            lo = self._x_lo + d + self.sections_m[0] - 2 * h
+            hi = self._x_lo + d + sys_.bay_m + self.sections_m[-1] + 2 * h
+            nodes = np.arange(max(0, int(lo / h)), min(dofs.n_nodes, int(hi / h) + 2))
+            if (dofs.rail_w[nodes] < 0).any():
+                raise ParameterError("track.full_bays: the full-FE zone does not cover the contact zone; "
+                                     "allowed range [1, 1000]")
+            need += [dofs.rail_w[nodes], dofs.rail_theta[nodes]]
         if self.scenario.track.gap_sleepers:
-            need += [dofs.rail_w[:: self.scenario.track.elements_per_bay], dofs.sleeper]
+            need += [dofs.rail_w[:: self.track.elements_per_bay], dofs.sleeper]
         need = np.unique(np.concatenate(need))
         rhs = np.zeros((sys_.n_dofs, need.size))
         rhs[need, np.arange(need.size)] = 1.0
@@ -294,7 +313,7 @@ class Simulation:
         for i, gs in enumerate(gaps):
             k = gs.sleeper - first
             if 0 <= k < len(dofs.sleeper):
-                r[i] = dofs.rail_w[k * self.scenario.track.elements_per_bay]
+                r[i] = dofs.rail_w[k * self.track.elements_per_bay]
                 s[i] = dofs.sleeper[k]
         return r, s, g
 
@@ -329,7 +348,7 @@ class Simulation:
                    sec_base=np.empty((n_w, n_sec)), sec_tread=np.empty((n_w, n_sec)),
                    sec_loc=np.empty((n_w, n_sec, 5), dtype=np.int64), cand=np.zeros((n_w, n_sec), dtype=np.bool_),
                    delta_free=np.empty((n_w, n_sec)), cand_idx=np.empty((n_w, n_sec), dtype=np.int64),
-                   n_cand=np.zeros(n_w, dtype=np.int64))
+                   n_cand=np.zeros(n_w, dtype=np.int64), bounds=np.zeros(n_w + 2, dtype=np.int64))
         gap_r, gap_s, _ = self._gap_arrays(origin)
         dofs, sys_ = self.system.dofs, self.system
         m = ker.prepare_local(u, wheel_x, wheel_theta, origin, self.sections_m, self._tread_floor, self._tables,
@@ -338,7 +357,7 @@ class Simulation:
                               self._surface.spacing_m, self._surface.max_m, self._gap_limit_m, gap_r, gap_s,
                               arr["loc_of"], arr["loc_dofs"], arr["sec_n"], arr["sec_base"], arr["sec_tread"],
                               arr["sec_loc"], arr["cand"], arr["delta_free"], arr["cand_idx"],
-                              arr["n_cand"])
+                              arr["n_cand"], arr["bounds"])
         return m, arr
 
     def _static_forces(self, u, m, arr, origin):
@@ -361,7 +380,7 @@ class Simulation:
     def _static_state(self) -> SimState:
         """Static equilibrium of vehicle and track at t = 0 (Newton on the full sparse system)."""
         sc, sys_ = self.scenario, self.system
-        theta0 = np.array([initial_rotation_rad(w, v.speed_m_s) for w, v in zip(self.wheels, self.vehicles)])
+        theta0 = np.array([initial_rotation_rad(w, sc.vehicle.speed_m_s) for w in self.wheels])
         origin = self._origin0
         u = self._static_guess()
         m, arr = self._local_geometry(u, self._wheel_x0, theta0, origin)
@@ -393,7 +412,7 @@ class Simulation:
         return st
 
     def _static_guess(self) -> np.ndarray:
-        """Track under point loads, vehicle chains hung above with their springs compressed."""
+        """Track under the static wheel loads, the vehicle hung on the contact points above it."""
         sys_, dofs = self.system, self.system.dofs
         track = np.arange(dofs.n_track)
         f = np.zeros(sys_.n_dofs)
@@ -407,16 +426,11 @@ class Simulation:
         u = np.zeros(sys_.n_dofs)
         kt = sys_.stiffness[track][:, track].tocsc()
         u[track] = spla.spsolve(kt, f[track])
-        for w, (vehicle, chain) in enumerate(zip(self.vehicles, dofs.vehicle)):
-            x = self._wheel_x0[w]
+        contact = np.empty(self.n_wheels)
+        for w, x in enumerate(self._wheel_x0):
             rail = ker.rail_field_at(x, h, sys_.element.shear_parameter, dofs.rail_w, dofs.rail_theta, u)
-            z = rail + (self.static_wheel_load_n[w] / hertz_constant(self.wheels[w], self.scenario.rail)) ** (2 / 3)
-            u[chain[-1]] = z
-            links = chain_links(vehicle)
-            masses = vehicle.masses_kg
-            for i in range(len(chain) - 2, -1, -1):
-                z = z + sum(masses[: i + 1]) * self.scenario.gravity_m_s2 / links[i][0]
-                u[chain[i]] = z
+            contact[w] = rail + (self.static_wheel_load_n[w] / hertz_constant(self.wheels[w], self.scenario.rail)) ** (2 / 3)
+        u[dofs.vehicle] = self.vehicle.hang_on(contact)
         return u
 
     # --- stepping --------------------------------------------------------------------------
@@ -451,9 +465,7 @@ class Simulation:
         done, written, written_f = 0, 0, 0
         c_arr, k_arr = _csr(sys_.damping), _csr(sys_.stiffness)
         pad = self.scenario.track.pad
-        chain = np.full((self.n_wheels, CHAIN_MAX), -1, dtype=np.int64)
-        for w, dofs in enumerate(sys_.dofs.vehicle):
-            chain[w, CHAIN_MAX - len(dofs):] = dofs  # contact mass always last
+        chain = sys_.dofs.chain
         while done < n_steps:
             if st.wheel_x.max() >= self._x_lo + sys_.bay_m:
                 self._shift()
@@ -553,9 +565,7 @@ class Simulation:
     def track_state(self) -> TrackState:
         st, dofs, sys_ = self.state, self.system.dofs, self.system
         first = self._window_sleeper0(st.window_origin_m)
-        chain = np.zeros((self.n_wheels, CHAIN_MAX))
-        for w, c in enumerate(dofs.vehicle):
-            chain[w, CHAIN_MAX - len(c):] = st.u[c]
+        chain = np.where(dofs.chain >= 0, st.u[np.maximum(dofs.chain, 0)], 0.0)
         normal = np.array([-st.fnl[c] for c in dofs.contact])
         return TrackState(
             time_s=self.time_s, rail_x_m=st.window_origin_m + sys_.element_m * np.arange(dofs.n_nodes),
@@ -575,18 +585,24 @@ class Simulation:
         longest = np.maximum(sw[:, ker.S_LOSS_LONGEST], open_loss)
         steps = max(st.steps, 1)
         wall = self.wall_time_s
+        per_wheel = [{
+            "wheel": w,
+            "offset_m": float(self.wheel_offset_m[w]),
+            "static_wheel_load_n": float(self.static_wheel_load_n[w]),
+            "mean_contact_force_n": float(sw[w, ker.S_SUM_F] / steps),
+            "peak_contact_force_n": float(sw[w, ker.S_PEAK_F]),
+            "peak_contact_force_time_s": float(sw[w, ker.S_PEAK_F_T]),
+            "longest_contact_loss_s": float(longest[w]),
+            "total_contact_loss_s": float(sw[w, ker.S_LOSS_TOTAL] + open_loss[w]),
+            "static_rail_deflection_m": float(self.static_rail_deflection_m[w]),
+            "peak_rail_deflection_m": float(max(sw[w, ker.S_PEAK_W], self.static_rail_deflection_m[w])),
+        } for w in range(self.n_wheels)]
+        lead = per_wheel[0]
         return {
             "scenario": self.scenario.name,
-            "static_wheel_load_n": float(self.static_wheel_load_n[0]),
-            "mean_contact_force_n": float(sw[0, ker.S_SUM_F] / steps),
-            "peak_contact_force_n": float(sw[0, ker.S_PEAK_F]),
-            "peak_contact_force_time_s": float(sw[0, ker.S_PEAK_F_T]),
-            "longest_contact_loss_s": float(longest[0]),
-            "total_contact_loss_s": float(sw[0, ker.S_LOSS_TOTAL] + open_loss[0]),
+            **{k: v for k, v in lead.items() if k not in ("wheel", "offset_m")},
             "peak_sleeper_acceleration_g": float(sg[ker.G_PEAK_SLEEPER_A] / 9.80665),
             "peak_sleeper_acceleration_time_s": float(sg[ker.G_PEAK_SLEEPER_A_T]),
-            "static_rail_deflection_m": float(self.static_rail_deflection_m[0]),
-            "peak_rail_deflection_m": float(max(sw[0, ker.S_PEAK_W], self.static_rail_deflection_m[0])),
             "flat_depth_m": self.max_flat_depth_m,
             "newton_iterations_mean": float(sg[ker.G_NEWTON_TOTAL] / steps),
             "newton_iterations_max": int(sg[ker.G_NEWTON_MAX]),
@@ -596,5 +612,6 @@ class Simulation:
             "wall_time_s": wall,
             "steps": int(st.steps),
             "real_time_factor": (t / wall) if wall > 0 else 0.0,
+            "wheels": per_wheel,
             "dofs": int(self.system.n_dofs),
         }

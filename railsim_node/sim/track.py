@@ -27,10 +27,10 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 
 from .assembly import Triplets
-from .params import RailParams, TrackParams, VehicleParams
+from .params import RailParams, TrackParams
 from .rail import BeamElement, geometric_stiffness
 from .support import assemble_support
-from .vehicle import assemble_vehicle
+from .vehicle import VehicleModel
 
 
 @dataclass(frozen=True)
@@ -40,20 +40,21 @@ class DofMap:
     bay_modes: np.ndarray  # (bays, modes); -1 for full bays
     sleeper: np.ndarray  # per sleeper
     soil: np.ndarray  # (sleepers, 3)
-    vehicle: list[list[int]]  # per wheel: chain DOFs top to bottom (last one is in contact)
+    contact: np.ndarray  # per wheel: the vehicle DOF in contact with the rail
+    chain: np.ndarray  # per wheel: car body, bogie, wheelset, contact mass DOFs (-1: none)
     n_track: int
     n_total: int
 
     @property
-    def contact(self) -> np.ndarray:
-        return np.array([chain[-1] for chain in self.vehicle], dtype=np.int64)
+    def vehicle(self) -> np.ndarray:
+        return np.arange(self.n_track, self.n_total)
 
     @property
     def n_nodes(self) -> int:
         return int(self.rail_w.size)
 
 
-def number_dofs(track: TrackParams, full_bay: np.ndarray, n_modes: int, n_chain: list[int]) -> DofMap:
+def number_dofs(track: TrackParams, full_bay: np.ndarray, n_modes: int, vehicle: VehicleModel) -> DofMap:
     """Number DOFs bay by bay: sleeper node, bay interior (nodes or modes), sleeper, soil."""
     e, n_sl = track.elements_per_bay, track.window_sleepers
     n_nodes = (n_sl - 1) * e + 1
@@ -77,11 +78,9 @@ def number_dofs(track: TrackParams, full_bay: np.ndarray, n_modes: int, n_chain:
         sleeper[j] = nxt
         soil[j] = (nxt + 1, nxt + 2, nxt + 3)
         nxt += 4
-    vehicle = []
-    for n in n_chain:
-        vehicle.append(list(range(nxt, nxt + n)))
-        nxt += n
-    return DofMap(rail_w, rail_t, modes, sleeper, soil, vehicle, n_track=nxt - sum(n_chain), n_total=nxt)
+    chain = np.where(vehicle.chain >= 0, vehicle.chain + nxt, -1)
+    return DofMap(rail_w, rail_t, modes, sleeper, soil, vehicle.contact + nxt, chain, n_track=nxt,
+                  n_total=nxt + vehicle.n_dofs)
 
 
 @dataclass(frozen=True)
@@ -173,12 +172,11 @@ def full_bays(track: TrackParams, wheel_window_x: list[tuple[float, float]]) -> 
     return full
 
 
-def build_system(rail: RailParams, track: TrackParams, vehicles: list[VehicleParams],
-                 gravity_m_s2: float, full_bay: np.ndarray) -> LinearSystem:
+def build_system(rail: RailParams, track: TrackParams, vehicle: VehicleModel, full_bay: np.ndarray) -> LinearSystem:
     e = track.elements_per_bay
     reduced_any = not full_bay.all()
     n_modes = track.bay_modes if reduced_any else 0
-    dofs = number_dofs(track, full_bay, n_modes, [len(v.masses_kg) for v in vehicles])
+    dofs = number_dofs(track, full_bay, n_modes, vehicle)
     n = dofs.n_total
     mass, damping, stiffness = Triplets(n), Triplets(n), Triplets(n)
     h = track.sleeper_spacing_m / e
@@ -203,8 +201,11 @@ def build_system(rail: RailParams, track: TrackParams, vehicles: list[VehiclePar
     rail_w_at_sleeper = dofs.rail_w[::e]
     assemble_support(track, rail_w_at_sleeper, dofs.sleeper, dofs.soil, mass, damping, stiffness)
     gravity = np.zeros(n)
-    for vehicle, chain in zip(vehicles, dofs.vehicle):
-        assemble_vehicle(vehicle, chain, gravity_m_s2, mass, damping, stiffness, gravity)
+    vd = dofs.vehicle
+    mass.add_block(vd, vehicle.mass)
+    damping.add_block(vd, vehicle.damping)
+    stiffness.add_block(vd, vehicle.stiffness)
+    gravity[vd] = vehicle.gravity_n
     expansion = _expansion(dofs, e, red)
     return LinearSystem(dofs, elem, mass.to_csr(), damping.to_csr(), stiffness.to_csr(), expansion,
                         _geometric_full(rail, dofs.n_nodes, h), _shift(dofs, e, red, expansion),
@@ -278,9 +279,8 @@ def _shift(dofs: DofMap, e: int, red: BayReduction | None, expansion: sp.csr_mat
     cols += list(dofs.sleeper[1:])
     rows += list(dofs.soil[:-1].ravel())
     cols += list(dofs.soil[1:].ravel())
-    for chain in dofs.vehicle:
-        rows += chain
-        cols += chain
+    rows += list(dofs.vehicle)
+    cols += list(dofs.vehicle)
     other = sp.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(dofs.n_total, dofs.n_total))
     out = (rail + other).tocsr()
     out.eliminate_zeros()
