@@ -169,7 +169,7 @@ def _series(samples, wheels, sleepers, path) -> Series:
     )
 
 
-def _chain(msgs, n_times: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _chain(msgs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """joint_states -> (times, x, angle, vehicle displacement (k, 4) down+ in the core's layout)."""
     t = _times(msgs)
     x, theta = np.empty(t.size), np.empty(t.size)
@@ -209,7 +209,7 @@ def _frames(samples, wheels, scenario, path) -> Frames:
         js = samples.get(f"/railsim/wheel_{w}/joint_states", [])
         if not js:
             raise RecordingDataError(f"{path}: no /railsim/wheel_{w}/joint_states (wheel position and angle)")
-        tj, x, theta, u = _chain(js, t.size)
+        tj, x, theta, u = _chain(js)
         xs.append(np.interp(t, tj, x))
         angles.append(np.interp(t, tj, theta))
         us.append(interp_rows(t, tj, u))

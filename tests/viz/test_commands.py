@@ -2,43 +2,14 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from viz_helpers import independent_messages, picture, rrd_column, snapshot, verify
 
 from railsim_node.cli import main
 from railsim_node.viz import scene
 from railsim_node.viz.recording_data import load_recording
 from railsim_node.viz.report import make_report
-
-RERUN = str(Path(sys.executable).parent / "rerun")
-
-
-def rrd_column(path: Path, entity: str, component: str):
-    from rerun.chunk import RrdReader
-
-    times, values = [], []
-    for chunk in RrdReader(str(path)).store().stream().to_chunks():
-        if chunk.entity_path != entity or chunk.is_static:
-            continue
-        rb = chunk.to_record_batch()
-        if component in rb.schema.names:
-            times.append(rb.column("sim_time").cast("int64").to_numpy())
-            values += rb.column(component).to_pylist()
-    t = np.concatenate(times)
-    order = np.argsort(t, kind="stable")
-    return t[order] * 1e-9, [values[i] for i in order]
-
-
-def independent_messages(mcap: Path, topic: str):
-    """(stamps, messages) decoded by mcap-ros2-support, not by our code."""
-    from mcap_ros2.reader import read_ros2_messages
-
-    msgs = [m.ros_msg for m in read_ros2_messages(str(mcap), topics=[topic])]
-    return np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs]), msgs
 
 
 @pytest.fixture(scope="module")
@@ -50,8 +21,7 @@ def viewed(short_files, tmp_path_factory):
 
 def test_view_builds_the_same_scene(short_files, viewed):
     live_rrd, mcap, block, _ = short_files
-    out = subprocess.run([RERUN, "rrd", "verify", str(viewed)], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-2000:]
+    verify(viewed)
     stamps, clouds = independent_messages(mcap, "/railsim/track/rail_profile")
     rows = scene.rrd_entity_rows(viewed)
     assert rows["/world/rail"] == len(clouds) == len(block.fields)
@@ -108,25 +78,12 @@ def test_report_pngs_plot_the_files_data(short_files, tmp_path):
     assert report.impact_s == pytest.approx(0.0854, abs=2e-3)
 
 
-def _picture(path: Path) -> np.ndarray:
-    import matplotlib.image
-
-    return np.asarray(matplotlib.image.imread(str(path)))[..., :3]
-
-
-def test_snapshot_shows_the_scene(short_files, tmp_path):
-    rrd = short_files[0]
+def test_snapshot_shows_the_scene(short_files, tmp_path, capsys):
     out = tmp_path / "snap"
-    try:
-        code = main(["snapshot", str(rrd), "--at", "0.05", "--at", "0.0855", "-o", str(out)])
-    except Exception as exc:  # pragma: no cover - machines without any Vulkan
-        if "graphics adapter" in str(exc):
-            pytest.skip("no Vulkan adapter (install mesa-vulkan-drivers)")
-        raise
-    assert code == 0
+    snapshot([str(short_files[0]), "--at", "0.05", "--at", "0.0855", "-o", str(out)], capsys)
     pngs = sorted(out.glob("*.png"))
     assert [p.name for p in pngs] == ["scene_t0.050000s.png", "scene_t0.085500s.png"]
-    a, b = (_picture(p) for p in pngs)
+    a, b = (picture(p) for p in pngs)
     assert a.shape[0] > 300 and a.shape[1] > 500
     # Not blank: the background is near-black; a good part of the picture is the scene.
     lit = (a.max(axis=2) > 0.2).mean()
@@ -144,15 +101,9 @@ def test_snapshot_rejects_times_outside_the_run(short_files, tmp_path, capsys):
     assert "outside" in capsys.readouterr().err
 
 
-def test_snapshot_of_a_recording(short_files, tmp_path):
+def test_snapshot_of_a_recording(short_files, tmp_path, capsys):
     """An .mcap goes through the same scene (built in a temporary .rrd) into the picture."""
     out = tmp_path / "snap"
-    try:
-        code = main(["snapshot", str(short_files[1]), "--at", "0.0835", "--whole-window", "-o", str(out)])
-    except Exception as exc:  # pragma: no cover - machines without any Vulkan
-        if "graphics adapter" in str(exc):
-            pytest.skip("no Vulkan adapter (install mesa-vulkan-drivers)")
-        raise
-    assert code == 0
-    a = _picture(out / "scene_t0.083500s.png")
+    snapshot([str(short_files[1]), "--at", "0.0835", "--whole-window", "-o", str(out)], capsys)
+    a = picture(out / "scene_t0.083500s.png")
     assert (a.max(axis=2) > 0.2).mean() > 0.1 and a.std() > 0.05

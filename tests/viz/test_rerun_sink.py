@@ -2,28 +2,18 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
-from pathlib import Path
-
 import numpy as np
 import pytest
+from viz_helpers import rrd_column, verify
 
 from railsim_node.sim import Simulation
 from railsim_node.viz import scene
 from railsim_node.viz.rerun_sink import RerunSink, parse_modes
 
-RERUN = str(Path(sys.executable).parent / "rerun")
-
 FRAME_ENTITIES = ["/world/rail", "/world/sleepers", "/world/soil/layer_1", "/world/soil/layer_2",
                   "/world/soil/layer_3", "/world/wheel_0", "/world/contact_0", "/world/force_0",
                   "/world/bogie_0", "/world/car_body_0", "/world/suspension_0"]
 STATIC_ENTITIES = ["/world", "/world/wheel_0/outline", "/world/wheel_0/spokes"]
-
-
-def verify(path: Path) -> None:
-    out = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
-    assert out.returncode == 0, out.stderr[-2000:]
 
 
 def test_rrd_verifies(short_run):
@@ -49,36 +39,19 @@ def test_entities_and_frame_counts(short_run):
     assert lo == pytest.approx(block.time_s[0]) and hi == pytest.approx(block.time_s[-1])
 
 
-def _column(path: Path, entity: str, component: str) -> tuple[np.ndarray, list]:
-    from rerun.chunk import RrdReader
-
-    times, values = [], []
-    for chunk in RrdReader(str(path)).store().stream().to_chunks():
-        if chunk.entity_path != entity or chunk.is_static:
-            continue
-        rb = chunk.to_record_batch()
-        if component not in rb.schema.names:
-            continue
-        times.append(rb.column("sim_time").cast("int64").to_numpy())
-        values += rb.column(component).to_pylist()
-    t = np.concatenate(times) * 1e-9
-    order = np.argsort(t, kind="stable")
-    return t[order], [values[i] for i in order]
-
-
 def test_frames_carry_the_snapshots(short_run):
     """The rail strip is the field's deflection (scaled, z up); the wheel turns by its angle."""
     path, block, _ = short_run
     f = block.fields
     k = scene.SceneSettings().scale
-    t, strips = _column(path, "/world/rail", "LineStrips3D:strips")
+    t, strips = rrd_column(path, "/world/rail", "LineStrips3D:strips")
     np.testing.assert_allclose(t, f.time_s, atol=1e-9)
     i = int(np.argmax(f.contact_normal_force_n[:, 0]))  # the impact frame
     pts = np.asarray(strips[i][0])
     np.testing.assert_allclose(pts[:, 2], -k * f.rail_deflection_m[i], rtol=1e-5, atol=1e-6)
     np.testing.assert_allclose(pts[:, 0], f.window_origin_m[i] + np.arange(pts.shape[0]) * f.node_spacing_m,
                                atol=1e-5)
-    _, quats = _column(path, "/world/wheel_0", "Transform3D:quaternion")
+    _, quats = rrd_column(path, "/world/wheel_0", "Transform3D:quaternion")
     q = np.asarray([qq[0] for qq in quats])
     angle = 2 * np.arctan2(q[:, 1], q[:, 3])
     diff = np.angle(np.exp(1j * (angle - f.wheel_angle_rad[:, 0])))

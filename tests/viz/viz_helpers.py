@@ -1,0 +1,60 @@
+"""Helpers of the 3D view tests (imported by name: pytest puts this folder on sys.path)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+RERUN = str(Path(sys.executable).parent / "rerun")
+
+
+def verify(path: Path) -> None:
+    """`rerun rrd verify` must pass."""
+    out = subprocess.run([RERUN, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr[-2000:]
+
+
+def rrd_column(path: Path, entity: str, component: str) -> tuple[np.ndarray, list]:
+    """(sim times in s, values) of one component of one entity, read back with RrdReader."""
+    from rerun.chunk import RrdReader
+
+    times, values = [], []
+    for chunk in RrdReader(str(path)).store().stream().to_chunks():
+        if chunk.entity_path != entity or chunk.is_static:
+            continue
+        rb = chunk.to_record_batch()
+        if component in rb.schema.names:
+            times.append(rb.column("sim_time").cast("int64").to_numpy())
+            values += rb.column(component).to_pylist()
+    t = np.concatenate(times)
+    order = np.argsort(t, kind="stable")
+    return t[order] * 1e-9, [values[i] for i in order]
+
+
+def independent_messages(mcap: Path, topic: str):
+    """(stamps, messages) decoded by mcap-ros2-support, not by our code."""
+    from mcap_ros2.reader import read_ros2_messages
+
+    msgs = [m.ros_msg for m in read_ros2_messages(str(mcap), topics=[topic])]
+    return np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs]), msgs
+
+
+def picture(path: Path) -> np.ndarray:
+    import matplotlib.image
+
+    return np.asarray(matplotlib.image.imread(str(path)))[..., :3]
+
+
+def snapshot(argv: list[str], capsys) -> None:
+    """Run `railsim snapshot`; skip on a machine without any Vulkan adapter."""
+    from railsim_node.cli import main
+
+    code = main(["snapshot", *argv])
+    err = capsys.readouterr().err
+    if code != 0 and "graphics adapter" in err:  # pragma: no cover
+        pytest.skip("no Vulkan adapter (install mesa-vulkan-drivers)")
+    assert code == 0, err
