@@ -68,6 +68,7 @@ COLORS = {
     "bogie": (70, 140, 90),
     "body": (60, 90, 170),
     "suspension": (200, 200, 200),
+    "soil_plot": [(230, 140, 50), (80, 180, 220), (170, 110, 230)],  # distinct lines in the plots
 }
 
 
@@ -211,9 +212,6 @@ class Outputs:
     serve_bind: str | None = None  # host a gRPC server (e.g. "127.0.0.1")
     serve_port: int = 9876
 
-    def any(self) -> bool:
-        return bool(self.save_path or self.connect_url or self.spawn or self.serve_bind)
-
 
 def _rerun_executable() -> str | None:
     import shutil
@@ -242,7 +240,7 @@ class Scene:
         self._field_counter = 0  # snapshots seen, for frame_every
         self._vehicle_ref: np.ndarray | None = None
         self._server_uri: str | None = None
-        self._viewer: Viewer | None = None
+        self._viewer: Viewer | None = None  # a spawned viewer stays open after close()
         self._attach(outputs)
         self._log_static()
 
@@ -294,8 +292,8 @@ class Scene:
             base = flats[0] if flats else 0.0
             others = [base + q * np.pi / 2 for q in range(0 if not flats else 1, 4)]
             for a in list(flats) + others:
-                rr_ = r0 + s.scale * (float(g.wheel_radius_at[w](np.array([a]))[0]) - r0)
-                spokes.append([[0.0, 0.0, 0.0], [rr_ * math.sin(a), 0.0, -rr_ * math.cos(a)]])
+                rad = r0 + s.scale * (float(g.wheel_radius_at[w](np.array([a]))[0]) - r0)
+                spokes.append([[0.0, 0.0, 0.0], [rad * math.sin(a), 0.0, -rad * math.cos(a)]])
                 colors.append(COLORS["flat"] if len(colors) < len(flats) else COLORS["spoke"])
             rec.log(f"world/wheel_{w}/spokes", rr.LineStrips3D(spokes, radii=0.008, colors=colors), static=True)
             rec.log(f"world/contact_{w}", rr.Points3D.from_fields(radii=0.03, colors=COLORS["contact"]),
@@ -325,7 +323,7 @@ class Scene:
                     rr.SeriesLines(names=f"sleeper {n}", colors=COLORS["sleeper"]), static=True)
             for k in range(3):
                 rec.log(f"plots/soil_acceleration/sleeper_{n}_layer_{k + 1}",
-                        rr.SeriesLines(names=f"sleeper {n} layer {k + 1}", colors=COLORS["soil"][k]), static=True)
+                        rr.SeriesLines(names=f"sleeper {n} layer {k + 1}", colors=COLORS["soil_plot"][k]), static=True)
 
     # --- per frame ----------------------------------------------------------------------------
 
@@ -510,8 +508,9 @@ class Viewer:
         deadline = time.monotonic() + timeout_s
         while True:
             if self.process.poll() is not None:
-                err = self.process.stderr.read().decode(errors="replace")[-2000:] if self.process.stderr else ""
-                raise RuntimeError(f"the rerun viewer exited with code {self.process.returncode}: {err.strip()}")
+                err = self.process.stderr.read().decode(errors="replace")[-2000:].strip() if self.process.stderr \
+                    else "is there a display (DISPLAY / WAYLAND_DISPLAY)? Without one use save, serve or connect"
+                raise RuntimeError(f"the rerun viewer exited with code {self.process.returncode}: {err}")
             try:
                 with socket.create_connection((host, self.port), timeout=0.5):
                     break
