@@ -382,14 +382,15 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
               spin_par, sections, tread_floor, delta_prev, window_origin, x_shift,
               surf, surf_origin, surf_dx, surf_max, gap_limit,
               gap_r, gap_s, gap_size, pad_k, pad_c,
-              obs_dofs, out_every, field_dofs, field_every,
+              obs_dofs, out_every, field_dofs, field_every, probe_u, probe_v, probe_a, probe_every,
               out_t, out_wheel, out_vehicle, out_obs, out_iter, out_field_t, out_field_origin,
-              out_field, out_field_wheel, stats_w, stats_g, chain_dofs):
+              out_field, out_field_wheel, out_probe_t, out_probe, stats_w, stats_g, chain_dofs):
     """Advance up to n_steps, stopping early once the leading wheel reaches x_shift.
 
     Samples every out_every steps go to out_*; every field_every steps (0: never) the displacement
-    of field_dofs and each wheel's (world x, angle, normal force) go to out_field*.
-    Returns (steps done, samples written, field snapshots written, status)."""
+    of field_dofs and each wheel's (world x, angle, normal force) go to out_field*; every
+    probe_every steps (0: never) the probes (probe_u @ u + probe_v @ v + probe_a @ a, CSR triples)
+    go to out_probe*. Returns (steps done, samples, field snapshots, probe samples, status)."""
     n = u.size
     n_w, n_sec = delta_prev.shape
     c0, c1, c2, c3, c4, c5, gamma, alpha, dt = (coef[0], coef[1], coef[2], coef[3], coef[4],
@@ -433,6 +434,8 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
     n_prev = 0
     n_out = 0
     n_field = 0
+    n_probe = 0
+    n_probes = probe_u[0].size - 1
     iter_max_since_out = 0
     lead = 0
     for w in range(n_w):
@@ -440,7 +443,7 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
             lead = w
     for step in range(n_steps):
         if wheel_x[lead] >= x_shift:
-            return step, n_out, n_field, STATUS_OK
+            return step, n_out, n_field, n_probe, STATUS_OK
         gstep = step0 + step + 1
         t_new = gstep * dt
         # Free response (acceleration form: only K and C products, no mass product):
@@ -481,7 +484,7 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
                              ytry, nstep, bounds)
         if iters < 0:
             clear_local(m, loc_of, loc_dofs)
-            return step, n_out, n_field, STATUS_NEWTON_FAILED
+            return step, n_out, n_field, n_probe, STATUS_NEWTON_FAILED
         iter_max_since_out = max(iter_max_since_out, iters)
         stats_g[G_NEWTON_TOTAL] += iters
         stats_g[G_NEWTON_MAX] = max(stats_g[G_NEWTON_MAX], iters)
@@ -601,4 +604,12 @@ def run_steps(n_steps, step0, coef, tol, max_iter,
                 out_field_wheel[n_field, w, 1] = wheel_theta[w]
                 out_field_wheel[n_field, w, 2] = -fnl[contact_dof[w]]
             n_field += 1
-    return n_steps, n_out, n_field, STATUS_OK
+        if probe_every > 0 and n_probes > 0 and gstep % probe_every == 0:
+            out_probe_t[n_probe] = t_new
+            for pr in range(n_probes):
+                out_probe[n_probe, pr] = 0.0
+            csr_matvec_add(probe_u[0], probe_u[1], probe_u[2], u, out_probe[n_probe], 1.0)
+            csr_matvec_add(probe_v[0], probe_v[1], probe_v[2], v, out_probe[n_probe], 1.0)
+            csr_matvec_add(probe_a[0], probe_a[1], probe_a[2], a, out_probe[n_probe], 1.0)
+            n_probe += 1
+    return n_steps, n_out, n_field, n_probe, STATUS_OK

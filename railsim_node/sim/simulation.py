@@ -25,6 +25,7 @@ from . import integrator as ker
 from .contact import hertz_constant, hysteresis_factor, winkler_coefficient
 from .irregularity import RailShape, SurfaceTable
 from .params import ParameterError, Scenario, WheelParams
+from .probes import Probe, ProbeMatrices
 from .track import LinearSystem, build_system, full_bays
 from .vehicle import build_vehicle
 from .wheel import WheelProfile, initial_rotation_rad, flat_depth_m
@@ -102,6 +103,8 @@ class SampleBlock:
     soil_acceleration_m_s2: np.ndarray
     newton_iterations: np.ndarray  # (k,) most iterations of any step since the previous sample
     fields: TrackFields
+    probe_time_s: np.ndarray = field(default_factory=lambda: np.zeros(0))  # (p,) every probe_every steps
+    probe_values: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (p, probes)
 
     def __len__(self) -> int:
         return int(self.time_s.size)
@@ -170,9 +173,15 @@ def _csr(m: sp.csr_matrix):
 class Simulation:
     """The wheel-track model of one scenario. Build once, then step."""
 
-    def __init__(self, scenario: Scenario):
+    def __init__(self, scenario: Scenario, probes: tuple[Probe, ...] = (), probe_every: int = 1):
+        """probes: linear read-outs at fixed world places (see probes.py), sampled every
+        `probe_every` steps into SampleBlock.probe_values."""
         self.scenario = scenario
         sc = scenario
+        if not isinstance(probe_every, int) or probe_every < 1:
+            raise ParameterError(f"probe_every: {probe_every!r} must be a whole number >= 1")
+        self.probes = tuple(probes)
+        self.probe_every = probe_every if self.probes else 0
         self.vehicle = build_vehicle(sc)
         self.n_wheels = self.vehicle.n_wheels
         self.wheels = wheel_params(sc)
@@ -195,8 +204,8 @@ class Simulation:
         self.field_rate_hz = 1.0 / (self.field_every * self.dt_s) if rate > 0 else 0.0
         self._coef = ker.hht_coefficients(self.dt_s, sc.solver.hht_alpha)
         # Sections within this gap of contact enter Newton: more than wheel and rail can close in
-        # one step (relative vertical speeds stay well below 30 m/s).
-        self._gap_limit_m = max(1e-4, 30.0 * self.dt_s)
+        # one step at Tab. 1's maximal penetration velocity of 10 m/s.
+        self._gap_limit_m = max(2e-5, 10.0 * self.dt_s)
         self._setup_window()
         self._factorise()
         self._surface = SurfaceTable(RailShape(sc.track.irregularities + sc.rail.initial_shape))
@@ -207,6 +216,10 @@ class Simulation:
         self._observed = self._observed_sleepers()
         dofs = self.system.dofs
         self._field_dofs = np.arange(dofs.n_total)  # whole state; reduced bays expanded per block
+        rail = sc.rail
+        self._probe_matrices = ProbeMatrices(self.probes, self.system, self.track,
+                                             rail.youngs_modulus_pa * rail.second_moment_m4,
+                                             sc.track.pad.stiffness_n_m, sc.track.pad.damping_n_s_m)
         self.state = self._static_state()
         self.static_rail_deflection_m = self._rail_deflection_now()
         self._initial_state = self._copy_state(self.state)
@@ -365,8 +378,8 @@ class Simulation:
         gap_r, gap_s, gap_g = self._gap_arrays(origin)
         phi = np.zeros(ker.MAX_LOCAL)
         jac = np.zeros((ker.MAX_LOCAL, ker.MAX_LOCAL))
-        delta = np.empty((n_w, n_sec))
-        force = np.empty((n_w, n_sec))
+        delta = np.full((n_w, n_sec), -1.0)
+        force = np.zeros((n_w, n_sec))
         y = u[arr["loc_dofs"][:m]].copy()
         y = np.concatenate([y, np.zeros(ker.MAX_LOCAL - m)])
         zeros = np.zeros(gap_r.size)
@@ -462,7 +475,10 @@ class Simulation:
                     if self.field_every else 0)
         out = self._alloc_out(n_samples)
         out_f = self._alloc_fields(n_fields)
-        done, written, written_f = 0, 0, 0
+        n_probe_samples = ((st.steps + n_steps) // self.probe_every - st.steps // self.probe_every
+                           if self.probe_every else 0)
+        out_p = [np.zeros(n_probe_samples), np.zeros((n_probe_samples, len(self.probes)))]
+        done, written, written_f, written_p = 0, 0, 0, 0
         c_arr, k_arr = _csr(sys_.damping), _csr(sys_.stiffness)
         pad = self.scenario.track.pad
         chain = sys_.dofs.chain
@@ -473,7 +489,9 @@ class Simulation:
             gap_r, gap_s, gap_g = self._gap_arrays(st.window_origin_m)
             views = [a[written:] for a in out]
             views_f = [a[written_f:] for a in out_f]
-            k, n_out, n_f, status = ker.run_steps(
+            views_p = [a[written_p:] for a in out_p]
+            probe_rows = [_csr(m) for m in self._probe_matrices.build(st.window_origin_m)]
+            k, n_out, n_f, n_p, status = ker.run_steps(
                 n_steps - done, st.steps, self._coef, self.scenario.solver.newton_tol_m,
                 self.scenario.solver.newton_max_iter, *c_arr, *k_arr, *self._lu_arrays,
                 self._cols, self._col_slot, self._load, st.u, st.v, st.a, st.fnl,
@@ -484,11 +502,13 @@ class Simulation:
                 self._surface.values_m, self._surface.origin_m, self._surface.spacing_m, self._surface.max_m,
                 self._gap_limit_m, gap_r, gap_s, gap_g,
                 pad.stiffness_n_m, pad.damping_n_s_m, self._obs_dofs(st.window_origin_m), self.out_every,
-                self._field_dofs, self.field_every, *views, *views_f, st.stats_w, st.stats_g, chain)
+                self._field_dofs, self.field_every, *probe_rows, self.probe_every, *views, *views_f,
+                *views_p, st.stats_w, st.stats_g, chain)
             st.steps += k
             done += k
             written += n_out
             written_f += n_f
+            written_p += n_p
             if status != ker.STATUS_OK:
                 self.wall_time_s += time.perf_counter() - started
                 raise SimulationError(
@@ -497,7 +517,9 @@ class Simulation:
                     f"(tolerance solver.newton_tol_m = {self.scenario.solver.newton_tol_m:g}); "
                     f"try a smaller solver.dt_s")
         self.wall_time_s += time.perf_counter() - started
-        return self._block(out, written, out_f, written_f)
+        block = self._block(out, written, out_f, written_f)
+        block.probe_time_s, block.probe_values = out_p[0][:written_p], out_p[1][:written_p]
+        return block
 
     def advance_to(self, t_s: float) -> SampleBlock:
         """Step until the simulation time reaches t_s (to the nearest step)."""
