@@ -175,7 +175,7 @@ class SceneGeometry:
 def blueprint(geometry: SceneGeometry, settings: SceneSettings) -> rrb.Blueprint:
     """3D view on the left, the plots stacked on the right, sim_time selected."""
     x = geometry.focus_x_m
-    eye = rrb.archetypes.EyeControls3D(position=[x - 1.0, -5.2, 1.5], look_target=[x, 0.0, 0.35],
+    eye = rrb.archetypes.EyeControls3D(position=[x - 0.7, -3.6, 1.0], look_target=[x, 0.0, 0.3],
                                        eye_up=[0.0, 0.0, 1.0])
     view3d = rrb.Spatial3DView(origin="world", name="track", eye_controls=eye)
     plots = [rrb.TimeSeriesView(origin="plots/contact_force", name="contact force (kN)"),
