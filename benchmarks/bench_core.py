@@ -1,0 +1,72 @@
+"""Speed of the simulation core on the paper scenario (run by hand; prints ratios and rates).
+
+    .venv/bin/python benchmarks/bench_core.py            # dt 1e-5 and 1e-6, error vs dt 1e-6
+    .venv/bin/python benchmarks/bench_core.py --long 10  # also 10 simulated seconds: cost and memory per second
+
+Targets (issue 2): real-time factor >= 1 at dt = 1e-5 with the peak force within 1 % of the
+dt = 1e-6 run, >= 0.1 at dt = 1e-6, on one core; cost per simulated second flat in run length.
+Times are CPU seconds of this process (time.process_time), so other load on the machine disturbs
+them less than wall time; compile time is excluded by a warm-up run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import time
+
+from railsim_node.sim import Simulation, load_scenario
+
+
+def rss_mb() -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def timed_run(overrides: list[str]) -> tuple[dict, float]:
+    sim = Simulation(load_scenario(None, overrides))
+    cpu = time.process_time()
+    total = int(round(sim.scenario.solver.duration_s / sim.dt_s))
+    while sim.steps < total:
+        sim.step(min(20000, total - sim.steps))  # blocks dropped as a streaming user would
+    return sim.summary(), time.process_time() - cpu
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--long", type=float, default=0.0, help="also run this many simulated seconds (round wheel)")
+    ap.add_argument("--duration", type=float, default=0.1)
+    args = ap.parse_args()
+    timed_run(["solver.dt_s=1e-5", "solver.duration_s=0.001"])  # compile / load the kernel cache
+    rows = {}
+    for dt in ("1e-5", "1e-6"):
+        summary, cpu = timed_run([f"solver.dt_s={dt}", f"solver.duration_s={args.duration}"])
+        rows[dt] = summary
+        print(f"dt {dt}: {summary['steps']} steps, {cpu / summary['steps'] * 1e6:.1f} us/step, "
+              f"real-time factor {summary['sim_time_s'] / cpu:.3f} (CPU), "
+              f"peak force {summary['peak_contact_force_n'] / 1e3:.1f} kN, "
+              f"{summary['dofs']} DOFs", flush=True)
+    ref = rows["1e-6"]["peak_contact_force_n"]
+    print(f"peak force at dt 1e-5 vs 1e-6: {100 * (rows['1e-5']['peak_contact_force_n'] / ref - 1):+.2f} %")
+    full, cpu_full = timed_run(["solver.dt_s=1e-5", f"solver.duration_s={args.duration}", "track.reduction=none"])
+    print(f"full FE (no reduction), dt 1e-5: {cpu_full / full['steps'] * 1e6:.1f} us/step, {full['dofs']} DOFs, "
+          f"peak {full['peak_contact_force_n'] / 1e3:.1f} kN "
+          f"({100 * (rows['1e-5']['peak_contact_force_n'] / full['peak_contact_force_n'] - 1):+.3f} % reduced vs full)")
+    if args.long > 0:
+        sim = Simulation(load_scenario(None, ["solver.dt_s=1e-5", "wheel.flats=[]", f"solver.duration_s={args.long}"]))
+        steps_per_second = int(round(1.0 / sim.dt_s))
+        print(f"long run, round wheel, dt 1e-5: {args.long:g} s")
+        start_rss = rss_mb()
+        for second in range(int(args.long)):
+            cpu = time.process_time()
+            for _ in range(steps_per_second // 20000):
+                sim.step(20000)
+            print(f"  second {second + 1}: {time.process_time() - cpu:.2f} CPU s, RSS {rss_mb():.0f} MB "
+                  f"(start {start_rss:.0f} MB), window at x = {sim.state.window_origin_m:.1f} m", flush=True)
+
+
+if __name__ == "__main__":
+    main()
