@@ -45,6 +45,7 @@ NODE_NAME = "railsim_node"
 WARMUP_STEPS = 1000
 BUDGET_BIAS = 1.1  # chunks sized a little over the period: no idle gap when running flat out
 COST_EMA = 0.5
+MAX_CHUNKS_PER_TICK = 2.0  # a late tick may catch up one chunk, a stall is forgiven
 RATE_WINDOW_S = 2.0
 BEHIND_TICKS_TO_LOG = 3  # consecutive capped chunks before "cannot keep up" is logged (not the warm-up)
 
@@ -262,8 +263,9 @@ class RailsimNode(Node):
             self._run_t0, self._run_sim0 = now, self.sim.time_s
         rtf = float(self._p("real_time_factor"))
         period = float(self._p("chunk_period_s"))
-        budget = max(1, int(BUDGET_BIAS * period / self._cost_per_step))
-        if rtf > 0:
+        budget = max(1, int(BUDGET_BIAS * period / self._cost_per_step))  # what fits in one period
+        if rtf > 0:  # and never more than MAX_CHUNKS_PER_TICK chunks of sim time: no burst after a stall
+            budget = min(budget, max(1, int(MAX_CHUNKS_PER_TICK * rtf * period / self.sim.dt_s)))
             target = self._anchor_steps + int(rtf * (now - self._anchor_wall) / self.sim.dt_s)
             want = target - self.sim.steps
             self._lag_s = max(0.0, want - budget) * self.sim.dt_s

@@ -92,7 +92,7 @@ def test_real_time_factor_is_followed(probe, start_node):
 
 
 def test_behind_runs_at_best_rate_and_says_so_once(probe, start_node):
-    node = start_node(real_time_factor=1000.0, duration_s=0.05)
+    node = start_node(real_time_factor=1000.0, duration_s=0.15)  # about 1 s of wall time
     assert node.wait(60) == 0, node.log()
     assert node.log().count("cannot keep up") == 1, node.log()
 
@@ -152,6 +152,9 @@ def test_runtime_parameter_changes(probe, start_node):
     assert not bad.successful and "flats" in bad.reason, bad.reason
     bad = probe.set_parameters(record_path="/tmp/x.mcap")[0]
     assert not bad.successful and "start-up" in bad.reason, bad.reason
+    bad = probe.set_parameters(chunk_period_s=2.0)[0]
+    assert not bad.successful and "chunk_period_s" in bad.reason, bad.reason
+    assert all(r.successful for r in probe.set_parameters(chunk_period_s=0.05, real_time_factor=0.5))
     ok = probe.set_parameters(speed_kmh=80)[0]  # an integer is fine
     assert ok.successful, ok.reason
     assert probe.spin_until(lambda: scen, 5)
@@ -203,3 +206,49 @@ def test_signal_stops_cleanly_and_closes_recording(probe, start_node, tmp_path, 
     for m in r.messages():
         counts[m.topic] = counts.get(m.topic, 0) + 1
     assert counts.get(SAMPLE_TOPIC, 0) > 10 and counts.get("/railsim/scenario") == 1
+
+
+def test_no_burst_after_a_stall(probe, start_node):
+    """SIGSTOP the node for 1.5 s: afterwards it neither catches the missed sim time up in a burst
+    nor drifts; chunks stay within two chunk periods of sim time."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    seen = []
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                   lambda m: seen.append((time.monotonic(), _diag(m))), 100)
+    rtf, period = 0.02, 0.1
+    node = start_node(real_time_factor=rtf, chunk_period_s=period, duration_s=0.0)
+    assert probe.spin_until(lambda: len(seen) > 8, 30), node.log()
+    node.signal(signal.SIGSTOP)
+    probe.spin_for(1.5)
+    sim_before = float(seen[-1][1]["sim_time_s"])
+    n_before = len(seen)
+    node.signal(signal.SIGCONT)
+    t_cont = time.monotonic()
+    probe.spin_for(1.0)
+    after = [(t, d) for t, d in seen[n_before:] if d["state"] == "running"]
+    assert len(after) >= 5, after
+    chunk = [float(d["chunk_sim_s"]) for _, d in after]
+    assert max(chunk) <= 2 * rtf * period + 1e-9, chunk  # no burst
+    advanced = float(after[-1][1]["sim_time_s"]) - sim_before
+    wall = after[-1][0] - t_cont
+    # the 1.5 s stall is not made up: sim time grows by rtf x (wall since SIGCONT), give or take a chunk
+    assert advanced < rtf * (wall + 2 * period), (advanced, wall)
+    assert advanced > rtf * (wall - 2 * period), (advanced, wall)
+    assert "cannot keep up" not in node.log()
+
+
+def test_reset_while_recording_starts_a_new_file(probe, start_node, tmp_path):
+    pytest.importorskip("railsim_node.recording.reader")
+    from railsim_node.recording.reader import open_recording
+    rec = tmp_path / "run.mcap"
+    node = start_node(start_paused=True, duration_s=0.0, real_time_factor=0.01, record_path=str(rec))
+    for name in ("step", "step", "reset", "step"):
+        r = probe.trigger(name)
+        assert r.success, (name, r.message, node.log())
+    node.signal(signal.SIGINT)
+    assert node.wait(10) == 0, node.log()
+    first, second = open_recording(rec), open_recording(tmp_path / "run_reset1.mcap")
+    for r, n_samples in ((first, 4), (second, 2)):  # 1 ms chunks at 2 kHz: 2 samples per step
+        stamps = [m.log_time for m in r.messages() if m.topic == SAMPLE_TOPIC]
+        assert stamps == [k * NS // 2000 for k in range(1, n_samples + 1)], stamps
+        assert sum(1 for m in r.messages() if m.topic == "/railsim/scenario") == 1
