@@ -372,25 +372,33 @@ def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, de
 
 
 @njit(cache=True)
-def run_steps(n_steps, step0, coef, tol, max_iter,
-              c_ptr, c_idx, c_val, k_ptr, k_idx, k_val,
-              lptr, lidx, lval, uptr, uidx, uval, udiag, perm_r, perm_c,
-              cols, col_slot, load,
-              u, v, a, fnl,
-              h, phi_shear, rail_w, rail_t, sleeper_dofs,
-              wheel_x, wheel_theta, wheel_omega, speed, radii, tables, contact_dof, wheel_par,
-              spin_par, sections, tread_floor, delta_prev, window_origin, x_shift,
-              surf, surf_origin, surf_dx, surf_max, gap_limit,
-              gap_r, gap_s, gap_size, pad_k, pad_c,
-              obs_dofs, out_every, field_dofs, field_every, probe_u, probe_v, probe_a, probe_every,
-              out_t, out_wheel, out_vehicle, out_obs, out_iter, out_field_t, out_field_origin,
-              out_field, out_field_wheel, out_probe_t, out_probe, stats_w, stats_g, chain_dofs):
+def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads, recording, outputs, stats):
     """Advance up to n_steps, stopping early once the leading wheel reaches x_shift.
+
+    The arguments are tuples, grouped as `Simulation._kernel_args` builds them: solver (HHT
+    coefficients, Newton tolerance and iteration limit), model (the constant matrices and
+    factors), state (u, v, a, f_nl, updated in place), rail (element length, shear parameter,
+    DOF maps), wheels (kinematics and contact data, updated in place), surface (the rail-top
+    table), pads (hanging sleepers), recording (what to sample how often), outputs (buffers),
+    stats (running statistics, updated in place).
 
     Samples every out_every steps go to out_*; every field_every steps (0: never) the displacement
     of field_dofs and each wheel's (world x, angle, normal force) go to out_field*; every
     probe_every steps (0: never) the probes (probe_u @ u + probe_v @ v + probe_a @ a, CSR triples)
     go to out_probe*. Returns (steps done, samples, field snapshots, probe samples, status)."""
+    coef, tol, max_iter = solver
+    (c_ptr, c_idx, c_val, k_ptr, k_idx, k_val, lptr, lidx, lval, uptr, uidx, uval, udiag, perm_r, perm_c,
+     cols, col_slot, load) = model
+    u, v, a, fnl = state
+    h, phi_shear, rail_w, rail_t, sleeper_dofs = rail
+    (wheel_x, wheel_theta, wheel_omega, speed, radii, tables, contact_dof, wheel_par, spin_par, sections,
+     tread_floor, delta_prev, window_origin, x_shift) = wheels
+    surf, surf_origin, surf_dx, surf_max, gap_limit = surface
+    gap_r, gap_s, gap_size, pad_k, pad_c = pads
+    obs_dofs, out_every, field_dofs, field_every, probe_u, probe_v, probe_a, probe_every, chain_dofs = recording
+    (out_t, out_wheel, out_vehicle, out_obs, out_iter, out_field_t, out_field_origin, out_field,
+     out_field_wheel, out_probe_t, out_probe) = outputs
+    stats_w, stats_g = stats
     n = u.size
     n_w, n_sec = delta_prev.shape
     c0, c1, c2, c3, c4, c5, gamma, alpha, dt = (coef[0], coef[1], coef[2], coef[3], coef[4],

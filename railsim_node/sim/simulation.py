@@ -207,12 +207,12 @@ class Simulation:
         # one step at Tab. 1's maximal penetration velocity of 10 m/s.
         self._gap_limit_m = max(2e-5, 10.0 * self.dt_s)
         self._setup_window()
+        self._load = self.system.gravity_n.copy()  # updated in place when the window moves
+        self._initial_shape = RailShape(sc.rail.initial_shape)
+        self._update_shape_load()
         self._factorise()
         self._surface = SurfaceTable(RailShape(sc.track.irregularities + sc.rail.initial_shape))
         self._cover_surface()
-        self._load = self.system.gravity_n.copy()
-        self._initial_shape = RailShape(sc.rail.initial_shape)
-        self._update_shape_load()
         self._observed = self._observed_sleepers()
         dofs = self.system.dofs
         self._field_dofs = np.arange(dofs.n_total)  # whole state; reduced bays expanded per block
@@ -290,6 +290,10 @@ class Simulation:
         self._col_slot = np.full(sys_.n_dofs, -1, dtype=np.int64)
         self._col_slot[need] = np.arange(need.size)
         self.lu_nnz = int(lu.L.nnz + lu.U.nnz)
+        self._model_args = (*_csr(sys_.damping), *_csr(sys_.stiffness), *self._lu_arrays, self._cols,
+                            self._col_slot, self._load)
+        self._solver_args = (self._coef, self.scenario.solver.newton_tol_m, self.scenario.solver.newton_max_iter)
+        self._rail_args = (sys_.element_m, sys_.element.shear_parameter, dofs.rail_w, dofs.rail_theta, dofs.sleeper)
 
     def _observed_sleepers(self) -> np.ndarray:
         sc = self.scenario
@@ -479,9 +483,7 @@ class Simulation:
                            if self.probe_every else 0)
         out_p = [np.zeros(n_probe_samples), np.zeros((n_probe_samples, len(self.probes)))]
         done, written, written_f, written_p = 0, 0, 0, 0
-        c_arr, k_arr = _csr(sys_.damping), _csr(sys_.stiffness)
         pad = self.scenario.track.pad
-        chain = sys_.dofs.chain
         while done < n_steps:
             if st.wheel_x.max() >= self._x_lo + sys_.bay_m:
                 self._shift()
@@ -492,18 +494,17 @@ class Simulation:
             views_p = [a[written_p:] for a in out_p]
             probe_rows = [_csr(m) for m in self._probe_matrices.build(st.window_origin_m)]
             k, n_out, n_f, n_p, status = ker.run_steps(
-                n_steps - done, st.steps, self._coef, self.scenario.solver.newton_tol_m,
-                self.scenario.solver.newton_max_iter, *c_arr, *k_arr, *self._lu_arrays,
-                self._cols, self._col_slot, self._load, st.u, st.v, st.a, st.fnl,
-                sys_.element_m, sys_.element.shear_parameter, sys_.dofs.rail_w, sys_.dofs.rail_theta,
-                sys_.dofs.sleeper, st.wheel_x, st.wheel_theta, st.wheel_omega, self._speed, self._radii,
-                self._tables, sys_.dofs.contact, self._wheel_par, self._spin_par, self.sections_m,
-                self._tread_floor, st.delta_prev, st.window_origin_m, self._x_lo + sys_.bay_m,
-                self._surface.values_m, self._surface.origin_m, self._surface.spacing_m, self._surface.max_m,
-                self._gap_limit_m, gap_r, gap_s, gap_g,
-                pad.stiffness_n_m, pad.damping_n_s_m, self._obs_dofs(st.window_origin_m), self.out_every,
-                self._field_dofs, self.field_every, *probe_rows, self.probe_every, *views, *views_f,
-                *views_p, st.stats_w, st.stats_g, chain)
+                n_steps - done, st.steps, self._solver_args, self._model_args, (st.u, st.v, st.a, st.fnl),
+                self._rail_args,
+                (st.wheel_x, st.wheel_theta, st.wheel_omega, self._speed, self._radii, self._tables,
+                 sys_.dofs.contact, self._wheel_par, self._spin_par, self.sections_m, self._tread_floor,
+                 st.delta_prev, st.window_origin_m, self._x_lo + sys_.bay_m),
+                (self._surface.values_m, self._surface.origin_m, self._surface.spacing_m, self._surface.max_m,
+                 self._gap_limit_m),
+                (gap_r, gap_s, gap_g, pad.stiffness_n_m, pad.damping_n_s_m),
+                (self._obs_dofs(st.window_origin_m), self.out_every, self._field_dofs, self.field_every,
+                 *probe_rows, self.probe_every, sys_.dofs.chain),
+                (*views, *views_f, *views_p), (st.stats_w, st.stats_g))
             st.steps += k
             done += k
             written += n_out
