@@ -153,12 +153,11 @@ class SimState:
 
 
 def _split_lu(lu):
-    """SuperLU factors as CSC arrays with the diagonals taken out, for the kernel."""
-    lower = lu.L.tocsc()
-    upper = lu.U.tocsc()
-    udiag = upper.diagonal().copy()
-    lower = sp.csc_matrix(sp.tril(lower, k=-1))
-    upper = sp.csc_matrix(sp.triu(upper, k=1))
+    """SuperLU factors as CSR arrays with the diagonals taken out, for the kernel."""
+    lower = sp.csr_matrix(sp.tril(lu.L, k=-1))
+    upper_full = lu.U.tocsr()
+    udiag = upper_full.diagonal().copy()
+    upper = sp.csr_matrix(sp.triu(upper_full, k=1))
     for m in (lower, upper):
         m.sort_indices()
     return (lower.indptr.astype(np.int64), lower.indices.astype(np.int64), lower.data,
@@ -168,6 +167,23 @@ def _split_lu(lu):
 
 def _csr(m: sp.csr_matrix):
     return m.indptr.astype(np.int64), m.indices.astype(np.int64), m.data.astype(float)
+
+
+def _shared_pattern(k: sp.csr_matrix, c: sp.csr_matrix):
+    """K and C on one sparsity pattern (their union), so the kernel forms K p + C q in one
+    pass: indptr, indices, K values, C values."""
+    pattern = (abs(k) + abs(c)).tocsr()
+    pattern.sort_indices()
+    n = k.shape[1]
+    rows = np.repeat(np.arange(k.shape[0]), np.diff(pattern.indptr))
+    keys = rows * n + pattern.indices  # ascending: CSR order with sorted indices
+    values = []
+    for m in (k, c):
+        coo = m.tocoo()
+        data = np.zeros(pattern.nnz)
+        np.add.at(data, np.searchsorted(keys, coo.row.astype(np.int64) * n + coo.col), coo.data)
+        values.append(data)
+    return pattern.indptr.astype(np.int64), pattern.indices.astype(np.int64), values[0], values[1]
 
 
 class Simulation:
@@ -290,7 +306,7 @@ class Simulation:
         self._col_slot = np.full(sys_.n_dofs, -1, dtype=np.int64)
         self._col_slot[need] = np.arange(need.size)
         self.lu_nnz = int(lu.L.nnz + lu.U.nnz)
-        self._model_args = (*_csr(sys_.damping), *_csr(sys_.stiffness), *self._lu_arrays, self._cols,
+        self._model_args = (*_shared_pattern(sys_.stiffness, sys_.damping), *self._lu_arrays, self._cols,
                             self._col_slot, self._load)
         self._solver_args = (self._coef, self.scenario.solver.newton_tol_m, self.scenario.solver.newton_max_iter)
         self._rail_args = (sys_.element_m, sys_.element.shear_parameter, dofs.rail_w, dofs.rail_theta, dofs.sleeper)
