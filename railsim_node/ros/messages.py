@@ -55,10 +55,10 @@ def scenario_yaml(sim: Simulation) -> str:
 
 def chain_names(sim: Simulation) -> list[tuple[str, int]]:
     """(joint name, column of SampleBlock.vehicle_*[:, w, :]) of the vehicle chain, top down.
-    The core fills the chain right-aligned: without a contact mass column 0 is unused."""
-    if sim.scenario.vehicle.contact_mass_kg > 0:
-        return [("car_body", 0), ("bogie", 1), ("wheelset", 2), ("contact_mass", 3)]
-    return [("car_body", 1), ("bogie", 2), ("wheelset", 3)]
+    The core's columns are fixed (car body, bogie, wheelset, contact mass); without a contact mass
+    column 3 is unused."""
+    chain = [("car_body", 0), ("bogie", 1), ("wheelset", 2)]
+    return chain + [("contact_mass", 3)] if sim.scenario.vehicle.contact_mass_kg > 0 else chain
 
 
 def _xyz_fields() -> list[PointField]:

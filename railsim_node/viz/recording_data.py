@@ -21,7 +21,7 @@ import numpy as np
 
 from .data import Frames, Series, interp_rows
 
-CHAIN = ("car_body", "bogie", "wheelset", "contact_mass")
+CHAIN = ("car_body", "bogie", "wheelset", "contact_mass")  # columns of vehicle_displacement_m
 _WHEEL = re.compile(r"^/railsim/wheel_(\d+)/(contact_force|penetration|rail|joint_states)$")
 _SLEEPER = re.compile(r"^/railsim/sleeper_(\d+)/imu$")
 _SOIL = re.compile(r"^/railsim/sleeper_(\d+)/soil_(\d)/imu$")
@@ -174,13 +174,10 @@ def _chain(msgs) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     t = _times(msgs)
     x, theta = np.empty(t.size), np.empty(t.size)
     u = np.zeros((t.size, 4))
-    names = list(msgs[0].name) if msgs else []
-    cols = {n: i for i, n in enumerate(CHAIN)} if "contact_mass" in names else \
-        {"car_body": 1, "bogie": 2, "wheelset": 3}  # right-aligned like the core
     for i, m in enumerate(msgs):
         pos = dict(zip(m.name, m.position))
         x[i], theta[i] = pos["wheel_x"], pos["wheel_angle"]
-        for name, c in cols.items():
+        for c, name in enumerate(CHAIN):  # the core's columns; a missing contact mass stays 0
             u[i, c] = -pos.get(name, 0.0)
     return t, x, theta, u
 

@@ -20,7 +20,8 @@ Entities (all under `world/` for the 3D view, `plots/` for the time series):
   world/wheel_{w}/spokes          LineStrips3D, static (the spoke to the flat is red)
   world/contact_{w}               Points3D per frame
   world/force_{w}                 Arrows3D per frame, length = force * force_scale_m_per_n
-  world/bogie_{w}, world/car_body_{w}, world/suspension_{w}   per frame
+  world/bogie_{i}, world/car_body_{i}   Boxes3D per frame, one per bogie / car body of the vehicle
+  world/suspension_{w}            LineStrips3D per frame (axle-bogie, bogie-body springs)
   plots/contact_force/wheel_{w} (kN), plots/penetration/wheel_{w} (mm),
   plots/rail_deflection/wheel_{w} (mm, down +), plots/sleeper_acceleration/sleeper_{n} (m/s^2),
   plots/soil_acceleration/sleeper_{n}_layer_{k} (m/s^2)
@@ -101,8 +102,26 @@ def _scenario_key(sc) -> str:
     return hashlib.sha256(scenario_to_yaml(sc).encode()).hexdigest()[:12]
 
 
-def _chain_columns(sc) -> tuple[int, int, int]:
-    return (0, 1, 3) if sc.vehicle.contact_mass_kg > 0 else (1, 2, 3)
+@dataclass(frozen=True)
+class Part:
+    """A bogie or car body, drawn as one box over the wheels it carries."""
+
+    kind: str  # "bogie" | "car_body"
+    wheels: tuple[int, ...]
+    column: int  # column of vehicle_displacement_m[:, w, :] (its vertical DOF)
+
+
+def _vehicle_layout(vehicle) -> tuple[tuple[Part, ...], tuple[int, ...]]:
+    """(bogies and car bodies, the rim column of each wheel) from the core's VehicleModel: chain
+    (wheels, 4) = DOF of car body, bogie, wheelset, contact mass (-1 absent); wheels sharing a DOF
+    share the body."""
+    chain = np.asarray(vehicle.chain)
+    parts = []
+    for kind, col in (("bogie", 1), ("car_body", 0)):
+        for dof in dict.fromkeys(int(d) for d in chain[:, col] if d >= 0):
+            parts.append(Part(kind, tuple(int(w) for w in np.flatnonzero(chain[:, col] == dof)), col))
+    rim = tuple(3 if chain[w, 3] >= 0 else 2 for w in range(chain.shape[0]))
+    return tuple(parts), rim
 
 
 def _first_contact_x(sc) -> float:
@@ -120,9 +139,9 @@ class SceneGeometry:
     flat_angles_rad: tuple[tuple[float, ...], ...]  # body angle of each flat's centre, per wheel
     observed_sleepers: tuple[int, ...]
     focus_x_m: float = 0.0  # where the 3D view looks first: the first flat contact
-    # Columns of vehicle_displacement_m (the core right-aligns the chain when there is no contact
-    # mass): car body, bogie, and the mass that carries the wheel rim.
-    chain_columns: tuple[int, int, int] = (0, 1, 3)
+    parts: tuple[Part, ...] = ()  # bogies and car bodies
+    rim_columns: tuple[int, ...] = ()  # per wheel: column of the mass carrying the rim (contact mass or wheelset)
+    wheel_offset_m: tuple[float, ...] = ()  # per wheel: x relative to the leading wheel
     name: str = "railsim"
     scenario_key: str = ""  # short hash of the scenario: the recording id of files
 
@@ -133,6 +152,7 @@ class SceneGeometry:
     @classmethod
     def from_simulation(cls, sim) -> "SceneGeometry":
         sc = sim.scenario
+        parts, rim = _vehicle_layout(sim.vehicle)
         return cls(
             node_spacing_m=float(sim.system.element_m),
             sleeper_spacing_m=float(sim.system.bay_m),
@@ -141,7 +161,8 @@ class SceneGeometry:
             flat_angles_rad=tuple(tuple(math.radians(f.angle_deg) for f in w.flats) for w in sim.wheels),
             observed_sleepers=tuple(int(n) for n in sim.observed_sleepers),
             focus_x_m=_first_contact_x(sc),
-            chain_columns=_chain_columns(sc),
+            parts=parts, rim_columns=rim,
+            wheel_offset_m=tuple(float(d) for d in sim.wheel_offset_m),
             name=sc.name,
             scenario_key=_scenario_key(sc),
         )
@@ -149,9 +170,13 @@ class SceneGeometry:
     @classmethod
     def from_scenario(cls, sc, observed_sleepers: Sequence[int] | None = None) -> "SceneGeometry":
         """Without building a Simulation (e.g. from the scenario stored in a recording)."""
+        from ..sim.simulation import wheel_params
+        from ..sim.vehicle import build_vehicle
         from ..sim.wheel import WheelProfile
 
-        wheels = [sc.wheel]
+        wheels = wheel_params(sc)
+        vehicle = build_vehicle(sc)
+        parts, rim = _vehicle_layout(vehicle)
         spacing = sc.track.sleeper_spacing_m
         if observed_sleepers is None:
             if sc.output.observed_sleepers:
@@ -166,7 +191,8 @@ class SceneGeometry:
             flat_angles_rad=tuple(tuple(math.radians(f.angle_deg) for f in w.flats) for w in wheels),
             observed_sleepers=tuple(int(n) for n in observed_sleepers),
             focus_x_m=_first_contact_x(sc),
-            chain_columns=_chain_columns(sc),
+            parts=parts, rim_columns=rim,
+            wheel_offset_m=tuple(float(d) for d in vehicle.wheel_offset_m),
             name=sc.name,
             scenario_key=_scenario_key(sc),
         )
@@ -300,14 +326,29 @@ class Scene:
                     static=True)
             rec.log(f"world/force_{w}", rr.Arrows3D.from_fields(radii=0.02, colors=COLORS["force"]),
                     static=True)
-            rec.log(f"world/bogie_{w}", rr.Boxes3D(half_sizes=[BOGIE_HALF_M], colors=COLORS["bogie"],
-                                                   fill_mode="solid"), static=True)
-            rec.log(f"world/car_body_{w}", rr.Boxes3D(half_sizes=[BODY_HALF_M], colors=COLORS["body"]),
-                    static=True)
             rec.log(f"world/suspension_{w}", rr.LineStrips3D.from_fields(radii=0.01, colors=COLORS["suspension"]),
                     static=True)
+        for path, part in self._part_paths():
+            bogie = part.kind == "bogie"
+            rec.log(path, rr.Boxes3D(half_sizes=[self._part_half(part)], colors=COLORS["bogie" if bogie else "body"],
+                                     fill_mode="solid" if bogie else None), static=True)
         if s.plots:
             self._log_series_styles()
+
+    def _part_paths(self) -> list[tuple[str, Part]]:
+        count: dict[str, int] = {}
+        out = []
+        for part in self.geometry.parts:
+            i = count[part.kind] = count.get(part.kind, -1) + 1
+            out.append((f"world/{part.kind}_{i}", part))
+        return out
+
+    def _part_half(self, part: Part) -> tuple[float, float, float]:
+        half = BOGIE_HALF_M if part.kind == "bogie" else BODY_HALF_M
+        off = [self.geometry.wheel_offset_m[w] for w in part.wheels] if self.geometry.wheel_offset_m else [0.0]
+        span = max(off) - min(off)
+        extra = 0.5 if part.kind == "bogie" else 1.2  # beyond the outermost wheels
+        return (half[0] if span == 0 else span / 2 + extra, half[1], half[2])
 
     def _log_series_styles(self) -> None:
         rec, g = self.rec, self.geometry
@@ -365,14 +406,14 @@ class Scene:
             rec.send_columns(f"world/soil/layer_{layer + 1}", indexes=index,
                              columns=rr.Boxes3D.columns(centers=centers).partition(lengths))
 
-        # Wheels and the vehicle above them.
-        ref = self._vehicle_ref
+        # Wheels, contact, force.
+        rows = np.arange(f)
+        axle_z = np.empty((f, g.n_wheels))
         for w in range(g.n_wheels):
             r0 = g.wheel_radius_m[w]
             xw = fr.wheel_position_m[:, w]
-            u = fr.vehicle_displacement_m[:, w, :]
-            c_body, c_bogie, c_rim = g.chain_columns
-            zw = r0 - k * u[:, c_rim]  # the contact mass (or the wheelset) carries the rim
+            rim = g.rim_columns[w] if g.rim_columns else 3
+            zw = axle_z[:, w] = r0 - k * fr.vehicle_displacement_m[:, w, rim]
             half = 0.5 * fr.wheel_angle_rad[:, w]
             quat = np.stack([np.zeros(f), np.sin(half), np.zeros(f), np.cos(half)], axis=1)
             centre = np.stack([xw, np.zeros(f), zw], axis=1)
@@ -382,7 +423,6 @@ class Scene:
             pos = (xw - fr.window_origin_m) / g.node_spacing_m
             i0 = np.clip(np.floor(pos).astype(int), 0, n_nodes - 2)
             t = np.clip(pos - i0, 0.0, 1.0)
-            rows = np.arange(f)
             w_rail = (1 - t) * fr.rail_deflection_m[rows, i0] + t * fr.rail_deflection_m[rows, i0 + 1]
             contact = np.stack([xw, np.zeros(f), -k * w_rail], axis=1)
             rec.send_columns(f"world/contact_{w}", indexes=index, columns=rr.Points3D.columns(positions=contact))
@@ -390,23 +430,39 @@ class Scene:
             vectors = np.stack([np.zeros(f), np.zeros(f), force], axis=1)
             rec.send_columns(f"world/force_{w}", indexes=index,
                              columns=rr.Arrows3D.columns(origins=contact, vectors=vectors))
-            # Bogie and body: their dynamic displacement from the first frame (static equilibrium).
-            zc_body = r0 + BODY_ABOVE_AXLE_M - k * (u[:, c_body] - ref[w, c_body])
-            zb = r0 + BOGIE_ABOVE_AXLE_M - k * (u[:, c_bogie] - ref[w, c_bogie])
-            rec.send_columns(f"world/bogie_{w}", indexes=index,
-                             columns=rr.Boxes3D.columns(centers=np.stack([xw, np.zeros(f), zb], axis=1)))
-            rec.send_columns(f"world/car_body_{w}", indexes=index,
-                             columns=rr.Boxes3D.columns(centers=np.stack([xw, np.zeros(f), zc_body], axis=1)))
-            # Two springs: axle to bogie bottom, bogie top to body bottom.
-            y = np.zeros(f)
-            springs = np.stack([
-                np.stack([np.stack([xw, y, zw], 1), np.stack([xw, y, zb - BOGIE_HALF_M[2]], 1)], 1),
-                np.stack([np.stack([xw, y, zb + BOGIE_HALF_M[2]], 1),
-                          np.stack([xw, y, zc_body - BODY_HALF_M[2]], 1)], 1),
-            ], axis=1)  # (f, 2 strips, 2 points, 3)
+
+        # Bogies and car bodies: their dynamic displacement from the first frame (static
+        # equilibrium) at a fixed height above the axles; x = the middle of their wheels.
+        ref = self._vehicle_ref
+        above = {"bogie": BOGIE_ABOVE_AXLE_M, "car_body": BODY_ABOVE_AXLE_M}
+        part_z: dict[tuple[str, int], np.ndarray] = {}
+        part_x: dict[tuple[str, int], np.ndarray] = {}
+        for path, part in self._part_paths():
+            w0, c = part.wheels[0], part.column
+            r0 = g.wheel_radius_m[w0]
+            z = r0 + above[part.kind] - k * (fr.vehicle_displacement_m[:, w0, c] - ref[w0, c])
+            x = fr.wheel_position_m[:, list(part.wheels)].mean(axis=1)
+            for w in part.wheels:
+                part_z[(part.kind, w)], part_x[(part.kind, w)] = z, x
+            rec.send_columns(path, indexes=index,
+                             columns=rr.Boxes3D.columns(centers=np.stack([x, np.zeros(f), z], axis=1)))
+        # Springs per wheel: axle to bogie bottom (at the wheel); bogie top to body bottom (at the
+        # bogie's middle, drawn with the bogie's first wheel only).
+        y = np.zeros(f)
+        first_of_bogie = {p.wheels[0] for p in g.parts if p.kind == "bogie"}
+        for w in range(g.n_wheels):
+            if ("bogie", w) not in part_z:
+                continue
+            xw, zb, xb = fr.wheel_position_m[:, w], part_z[("bogie", w)], part_x[("bogie", w)]
+            strips = [np.stack([np.stack([xw, y, axle_z[:, w]], 1), np.stack([xw, y, zb - BOGIE_HALF_M[2]], 1)], 1)]
+            if ("car_body", w) in part_z and w in first_of_bogie:
+                zc = part_z[("car_body", w)]
+                strips.append(np.stack([np.stack([xb, y, zb + BOGIE_HALF_M[2]], 1),
+                                        np.stack([xb, y, zc - BODY_HALF_M[2]], 1)], 1))
+            springs = np.stack(strips, axis=1)  # (f, strips, 2 points, 3)
             rec.send_columns(f"world/suspension_{w}", indexes=index,
                              columns=rr.LineStrips3D.columns(strips=springs.reshape(-1, 2, 3)).partition(
-                                 np.full(f, 2)))
+                                 np.full(f, len(strips))))
         self.frames_logged += f
         return f
 

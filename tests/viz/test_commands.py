@@ -107,3 +107,29 @@ def test_snapshot_of_a_recording(short_files, tmp_path, capsys):
     snapshot([str(short_files[1]), "--at", "0.0835", "--whole-window", "-o", str(out)], capsys)
     a = picture(out / "scene_t0.083500s.png")
     assert (a.max(axis=2) > 0.2).mean() > 0.1 and a.std() > 0.05
+
+
+def test_view_draws_the_vehicle_like_the_live_run(short_scenario, run_sim, tmp_path):
+    """Without a contact mass (the wheelset carries the rim) and with two wheels, the scene from
+    the recording hangs the wheels, bogie and car body where the live run does."""
+    from railsim_node.recording.mcap_sink import McapSink
+    from railsim_node.sim import Simulation, load_scenario
+    from railsim_node.viz.rerun_sink import RerunSink
+
+    sc = load_scenario(None, ["solver.dt_s=1e-5", "solver.duration_s=0.01", "vehicle.contact_mass_kg=0",
+                              "train.layout=bogie"])
+    sim = Simulation(sc)
+    live, mcap, viewed = tmp_path / "live.rrd", tmp_path / "run.mcap", tmp_path / "viewed.rrd"
+    run_sim(sim, [RerunSink(live, sim), McapSink(mcap, sim)])
+    assert main(["view", str(mcap), "-o", str(viewed)]) == 0
+    verify(viewed)
+    for entity, component in [("/world/wheel_0", "Transform3D:translation"),
+                              ("/world/wheel_1", "Transform3D:translation"),
+                              ("/world/bogie_0", "Boxes3D:centers"), ("/world/car_body_0", "Boxes3D:centers")]:
+        t_live, a = rrd_column(live, entity, component)
+        t_rec, b = rrd_column(viewed, entity, component)
+        np.testing.assert_allclose(t_rec, t_live, atol=1e-9)
+        a, b = np.array([v[0] for v in a]), np.array([v[0] for v in b])
+        if "car_body" not in entity:  # the body hardly moves in 10 ms; the rest must (or this means nothing)
+            assert np.ptp(a[:, 2]) > 1e-5, entity
+        np.testing.assert_allclose(b, a, atol=2e-6, err_msg=entity)
