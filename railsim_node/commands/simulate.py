@@ -25,14 +25,35 @@ def register(sub) -> None:
     p.add_argument("--rrd", type=Path, help="write the rerun 3D scene to this .rrd file")
     p.add_argument("--progress", choices=["auto", "on", "off"], default="auto",
                    help="progress bar on stderr (auto: when stderr is a terminal)")
+    # wayside instruments and scenario sweeps (issue 5): railsim_node/instruments, commands/sweep.py
+    p.add_argument("--instruments", type=Path, metavar="FILE",
+                   help="wayside instruments (e.g. msgs_config/instruments.yaml): recorded with --mcap, "
+                        "detector figures in the summary")
+    p.add_argument("--instrument-set", dest="instrument_overrides", action="append", default=[],
+                   metavar="KEY=VALUE", help="override one instruments value, e.g. defaults.rate_hz=25000 "
+                                             "(implies the default instruments file without --instruments)")
+    p.add_argument("--sweep", type=Path, metavar="FILE",
+                   help="run a grid or list of scenarios (see msgs_config/sweeps/example.yaml)")
+    p.add_argument("--out", type=Path, metavar="DIR", help="--sweep: output folder (default: sweeps/<name>)")
+    p.add_argument("--workers", type=int, default=0, help="--sweep: local processes (default: every core)")
+    p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
+                   help="--sweep: run on this Dask distributed scheduler instead of local processes")
     p.set_defaults(func=run)
 
 
-def open_sinks(args, sim: Simulation) -> list[Sink]:
+def open_sinks(args, sim: Simulation, instruments=None) -> list[Sink]:
+    """instruments: an InstrumentSet (its topics go into the MCAP file; without one it only
+    feeds its detector)."""
     sinks: list[Sink] = []
     if args.mcap:
         from ..recording.mcap_sink import McapSink
-        sinks.append(McapSink(args.mcap, sim))
+        builder = None
+        if instruments is not None:
+            from ..ros.instrument_messages import recording_builder
+            builder = recording_builder(sim, instruments)
+        sinks.append(McapSink(args.mcap, sim, builder=builder))
+    elif instruments is not None:
+        sinks.append(instruments)
     if args.rrd:
         from ..viz.rerun_sink import RerunSink
         sinks.append(RerunSink(args.rrd, sim))
@@ -67,27 +88,56 @@ def scenario_from_args(args):
     return load_scenario(args.scenario, args.overrides)
 
 
-def run(args) -> int:
-    scenario = scenario_from_args(args)
-    sim = Simulation(scenario)
-    progress = _Progress(args.progress == "on" or (args.progress == "auto" and sys.stderr.isatty()))
-    total = int(round(scenario.solver.duration_s / sim.dt_s))
-    sinks = open_sinks(args, sim)
+def instruments_from_args(args):
+    """The InstrumentConfig of --instruments / --instrument-set, or None."""
+    if not (getattr(args, "instruments", None) or getattr(args, "instrument_overrides", None)):
+        return None
+    from ..instruments import load_instruments
+    return load_instruments(args.instruments, args.instrument_overrides)
+
+
+def build_simulation(scenario, config):
+    """(Simulation, InstrumentSet or None)."""
+    if config is None:
+        return Simulation(scenario), None
+    from ..instruments import instrumented_simulation
+    return instrumented_simulation(scenario, config)
+
+
+def execute(sim: Simulation, sinks: list[Sink], progress=None, instruments=None) -> dict:
+    """Run to solver.duration_s through the sinks (closed at the end); the summary, with
+    "error" after a solver failure and "instruments" (detector figures) with instruments."""
+    total = int(round(sim.scenario.solver.duration_s / sim.dt_s))
     failure = None
     try:
         while sim.steps < total:
             block = sim.step(min(CHUNK_STEPS, total - sim.steps))
             for sink in sinks:
                 sink.write(block)
-            progress(sim.steps / total)
+            if progress:
+                progress(sim.steps / total)
     except SimulationError as exc:
         failure = exc
     finally:
         for sink in sinks:
             sink.close()
     summary = sim.summary()
+    if instruments is not None:
+        summary["instruments"] = instruments.summary()
     if failure is not None:
         summary["error"] = str(failure)
+    return summary
+
+
+def run(args) -> int:
+    if args.sweep:
+        from .sweep import run_sweep
+        return run_sweep(args)
+    scenario = scenario_from_args(args)
+    sim, instruments = build_simulation(scenario, instruments_from_args(args))
+    progress = _Progress(args.progress == "on" or (args.progress == "auto" and sys.stderr.isatty()))
+    summary = execute(sim, open_sinks(args, sim, instruments), progress, instruments)
+    failure = summary.get("error")
     if args.summary:
         args.summary.parent.mkdir(parents=True, exist_ok=True)
         args.summary.write_text(json.dumps(summary, indent=2) + "\n")
@@ -99,7 +149,15 @@ def run(args) -> int:
 
 
 def format_summary(s: dict) -> str:
-    return "\n".join([
+    lines = _core_lines(s)
+    if "instruments" in s:
+        from ..instruments.report import detector_lines
+        lines += detector_lines(s["instruments"])
+    return "\n".join(lines)
+
+
+def _core_lines(s: dict) -> list[str]:
+    return [
         f"scenario {s['scenario']}: {s['sim_time_s']:.4f} s simulated in {s['wall_time_s']:.2f} s "
         f"(real-time factor {s['real_time_factor']:.3f}, {s['steps']} steps of {s['dt_s']:g} s)",
         f"  static wheel load      {s['static_wheel_load_n'] / 1e3:9.2f} kN",
@@ -108,4 +166,4 @@ def format_summary(s: dict) -> str:
         f"  peak sleeper accel.    {s['peak_sleeper_acceleration_g']:9.1f} g",
         f"  rail deflection        {s['static_rail_deflection_m'] * 1e3:9.3f} mm static, "
         f"{s['peak_rail_deflection_m'] * 1e3:.3f} mm peak",
-    ])
+    ]

@@ -27,14 +27,19 @@ def _raise_interrupt(signum, frame):
 
 
 class McapSink:
-    def __init__(self, path: str | Path, sim: Simulation, *, topic_map=None, **recorder_options):
+    def __init__(self, path: str | Path, sim: Simulation, *, topic_map=None, builder=None, **recorder_options):
+        """builder: a MessageBuilder-like object to record instead of the core's own (e.g. the one
+        with the wayside instruments, railsim_node.ros.instrument_messages.build_simulation)."""
         from ..ros.messages import MessageBuilder, clock_message
         from ..ros.topics import load_topic_map
 
         self.sim = sim
         self._clock_message = clock_message
-        self.builder = MessageBuilder(sim, topic_map if topic_map is not None else load_topic_map())
-        types = {t: ty for t, ty in self.builder.topic_types().items() if ty not in OFFLINE_SKIPPED}
+        self.builder = builder if builder is not None else MessageBuilder(
+            sim, topic_map if topic_map is not None else load_topic_map())
+        skipped = set(self.builder.topic_of("diagnostics"))  # the node's own: not written offline
+        types = {t: ty for t, ty in self.builder.topic_types().items()
+                 if not (t in skipped and ty in OFFLINE_SKIPPED)}
         self._clock_topic = next((t for t, ty in types.items() if ty == "rosgraph_msgs/msg/Clock"), None)
         self.recorder = Recorder(path, types, self.builder.qos(), scenario_to_yaml(sim.scenario),
                                  **recorder_options)

@@ -1,0 +1,257 @@
+"""Wayside instrument readings -> ROS 2 messages (issue 5), beside MessageBuilder.
+
+    sim, builder = build_simulation(scenario, topic_map, "msgs_config/instruments.yaml")
+    builder.messages(block)        # the core's topics and the instruments', sorted by stamp
+
+Topics (prefix from msgs_config/instruments.yaml, default /railsim/instruments), standard types
+only, SI units, forces and accelerations up positive like every other railsim topic:
+- {prefix}/{name}/load   geometry_msgs/WrenchStamped, shear bridge: wrench.force.z = calibrated
+  load, N (the upward force of the rail on the wheels between the gauges = the wheel load)
+- {prefix}/{name}/strain geometry_msgs/Vector3Stamped, shear bridge: vector.x / vector.y = shear
+  strain of the left / right gauge, m/m (gamma = V Q / (I t G)); vector.z = x - y
+- {prefix}/{name}/imu    sensor_msgs/Imu, accelerometers: linear_acceleration.z, m/s^2 up, gravity
+  not included; covariances [0] = -1 where not provided
+- {prefix}/{name}/force  geometry_msgs/WrenchStamped, pad load cell: wrench.force.z = force of the
+  pad on the rail, N (compression positive)
+- {prefix}/config        std_msgs/String (latched): YAML of every instrument: kind, position, rate,
+  filter, noise, channels with their units and topics; the calibration; the alarm levels
+- {prefix}/detector      diagnostic_msgs/DiagnosticArray, one DiagnosticStatus per wheel once it
+  has passed the site: level OK / WARN (first alarm level reached) / ERROR (a higher one),
+  values peak_load_n, peak_time_s, static_load_n, mean_load_n, dynamic_ratio, alarm_level_n, ...
+Stamps: the instrument's own sample times (sim time).
+"""
+
+from __future__ import annotations
+
+from operator import itemgetter
+
+import numpy as np
+import yaml
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from sensor_msgs.msg import Imu
+from std_msgs.msg import String
+
+from ..instruments import InstrumentSet, instrumented_simulation, load_instruments
+from ..instruments.config import InstrumentConfig
+from ..instruments.instrument_set import gauge_positions_m
+from ..sim import Scenario, Simulation
+from .messages import NS, MessageBuilder, _imu, _stamped, stamp_ns, time_msg
+from .topics import QoS, TopicMap
+
+_STAMP_KEY = itemgetter(2)
+_LATCHED = QoS(reliability="reliable", durability="transient_local", history="keep_last", depth=1)
+_SUFFIX = {"shear_bridge": ("load", "strain"), "rail_accelerometer": ("imu",),
+           "sleeper_accelerometer": ("imu",), "load_cell": ("force",)}
+
+
+def instrument_topics(config: InstrumentConfig) -> dict[str, str]:
+    """topic -> type of every instrument topic."""
+    p = config.topics.prefix
+    out = {f"{p}/config": "std_msgs/msg/String", f"{p}/detector": "diagnostic_msgs/msg/DiagnosticArray"}
+    for spec in config.instruments:
+        for suffix in _SUFFIX[spec.kind]:
+            out[f"{p}/{spec.name}/{suffix}"] = {"load": "geometry_msgs/msg/WrenchStamped",
+                                                "strain": "geometry_msgs/msg/Vector3Stamped",
+                                                "imu": "sensor_msgs/msg/Imu",
+                                                "force": "geometry_msgs/msg/WrenchStamped"}[suffix]
+    return out
+
+
+def config_yaml(iset: InstrumentSet) -> str:
+    cfg, spacing = iset.config, iset.sim.scenario.track.sleeper_spacing_m
+    items = []
+    for spec in cfg.instruments:
+        item = {"name": spec.name, "kind": spec.kind, "rate_hz": spec.rate_hz,
+                "filter": None if spec.filter is None else {"type": "butterworth_lowpass", "order": spec.filter.order,
+                                                            "cutoff_hz": spec.filter.cutoff_ratio * spec.rate_hz},
+                "noise_std": spec.noise_std, "noise_unit": spec.noise_unit, "seed": spec.seed,
+                "channels": [{"name": c, "unit": u} for c, u in zip(spec.channels, spec.units)],
+                "topics": [f"{cfg.topics.prefix}/{spec.name}/{s}" for s in _SUFFIX[spec.kind]]}
+        if spec.kind == "shear_bridge":
+            left, right = gauge_positions_m(spec, spacing)
+            item.update(crib=spec.crib, gauge_x_m=[left, right])
+        elif spec.kind == "rail_accelerometer":
+            item["x_m"] = spec.x_m
+        else:
+            item.update(sleeper=spec.sleeper, x_m=spec.sleeper * spacing)
+        items.append(item)
+    return yaml.safe_dump({"calibration_n_per_strain": iset.calibration_n_per_strain,
+                           "probe_rate_hz": iset.probe_rate_hz,
+                           "alarm_levels_n": list(cfg.detector.alarm_levels_n),
+                           "edge_margin_m": cfg.detector.edge_margin_m, "instruments": items}, sort_keys=False)
+
+
+class StampedCdr:
+    """Serialized messages of one fixed-layout stamped type in bulk: rclpy serializes one
+    template (so the layout is rclpy's own), then numpy writes each message's stamp and float64
+    fields into copies of it. About 1 us a message instead of ~60 us for build + serialize,
+    which matters at 50 kHz x many instruments. The bytes are what a publisher sends
+    (Publisher.publish and Recorder.write take them as they are)."""
+
+    _SEC, _NSEC = 0x1A2B3C4D, 0x2B3C4D5E  # markers to find the stamp in the template
+
+    def __init__(self, template, fields: tuple[str, ...]):
+        """template: a message with header.frame_id set; fields: dotted float64 field paths."""
+        from rclpy.serialization import serialize_message
+        template.header.stamp = Time(sec=self._SEC, nanosec=self._NSEC)
+        markers = [1.0e-300 * (i + 3) for i in range(len(fields))]
+        for path, value in zip(fields, markers):
+            obj, name = _owner(template, path)
+            setattr(obj, name, value)
+        raw = bytes(serialize_message(template))
+        self._sec = raw.index(np.int32(self._SEC).tobytes())
+        self._nsec = raw.index(np.uint32(self._NSEC).tobytes())
+        self._offsets = [raw.index(np.float64(v).tobytes()) for v in markers]
+        blank = bytearray(raw)
+        for off in [self._sec, self._nsec]:
+            blank[off:off + 4] = bytes(4)
+        for off in self._offsets:
+            blank[off:off + 8] = bytes(8)
+        self._template = np.frombuffer(bytes(blank), dtype=np.uint8)
+
+    def encode(self, stamps_ns: np.ndarray, values: np.ndarray) -> list[bytes]:
+        """stamps_ns (n,) int, values (n, fields) -> n serialized messages."""
+        n = stamps_ns.size
+        buf = np.tile(self._template, (n, 1))
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        buf[:, self._sec:self._sec + 4] = (stamps_ns // NS).astype("<i4").view(np.uint8).reshape(n, 4)
+        buf[:, self._nsec:self._nsec + 4] = (stamps_ns % NS).astype("<u4").view(np.uint8).reshape(n, 4)
+        v = np.ascontiguousarray(values, dtype="<f8")
+        for j, off in enumerate(self._offsets):
+            buf[:, off:off + 8] = v[:, j:j + 1].view(np.uint8)
+        return [row.tobytes() for row in buf]
+
+
+def _owner(msg, path: str):
+    parts = path.split(".")
+    for part in parts[:-1]:
+        msg = getattr(msg, part)
+    return msg, parts[-1]
+
+
+class InstrumentMessages:
+    """The instrument topics of one InstrumentSet; same interface as MessageBuilder."""
+
+    def __init__(self, iset: InstrumentSet, frame_id: str = "world"):
+        self.iset = iset
+        self.frame_id = frame_id
+        cfg = iset.config
+        self._types = instrument_topics(cfg)
+        q = cfg.topics.qos or {}
+        data_qos = QoS(**q)
+        prefix = cfg.topics.prefix
+        self._config_topic, self._detector_topic = f"{prefix}/config", f"{prefix}/detector"
+        self._qos = {t: (_LATCHED if t == self._config_topic else data_qos) for t in self._types}
+        self._config_text = config_yaml(iset)
+        self._wrench = StampedCdr(_stamped(WrenchStamped, frame_id, Time()), ("wrench.force.z",))
+        self._vector = StampedCdr(_stamped(Vector3Stamped, frame_id, Time()), ("vector.x", "vector.y", "vector.z"))
+        self._imu = StampedCdr(_imu(frame_id, Time(), 0.0), ("linear_acceleration.z",))
+        self.reset()
+
+    def topic_types(self) -> dict[str, str]:
+        return dict(self._types)
+
+    def qos(self) -> dict[str, object]:
+        return {t: q.profile() for t, q in self._qos.items()}
+
+    def topic_of(self, key: str) -> list[str]:
+        return []
+
+    def reset(self) -> None:
+        self.iset.reset()
+        self._config_pending = True
+        self._config_stamp_ns = stamp_ns(self.iset.sim.time_s)
+
+    def messages(self, block) -> list[tuple[str, object, int]]:
+        out: list[tuple[str, object, int]] = []
+        if self._config_pending:
+            out.append((self._config_topic, String(data=self._config_text), self._config_stamp_ns))
+            self._config_pending = False
+        prefix = self.iset.config.topics.prefix
+        readings = self.iset.process(block)
+        for spec in self.iset.config.instruments:
+            r = readings[spec.name]
+            if not r.time_s.size:
+                continue
+            base = f"{prefix}/{spec.name}"
+            stamps = np.rint(r.time_s * NS).astype(np.int64)
+            stamps_l = stamps.tolist()
+            if spec.kind == "shear_bridge":
+                strain = np.column_stack([r.values[:, 1], r.values[:, 2], r.values[:, 1] - r.values[:, 2]])
+                streams = [(f"{base}/load", self._wrench, r.values[:, :1]), (f"{base}/strain", self._vector, strain)]
+            elif spec.kind == "load_cell":
+                streams = [(f"{base}/force", self._wrench, r.values)]
+            else:
+                streams = [(f"{base}/imu", self._imu, r.values)]
+            for topic, encoder, values in streams:
+                out += [(topic, data, st) for data, st in zip(encoder.encode(stamps, values), stamps_l)]
+        events = self.iset.detector.events()
+        if events:
+            s = stamp_ns(max(float(block.probe_time_s[-1]), 0.0)) if len(block.probe_time_s) else stamp_ns(
+                self.iset.sim.time_s)
+            out.append((self._detector_topic, self._detector_message(events, s), s))
+        out.sort(key=_STAMP_KEY)
+        return out
+
+    def _detector_message(self, events, s: int) -> DiagnosticArray:
+        msg = DiagnosticArray()
+        msg.header.stamp = time_msg(s)
+        msg.header.frame_id = self.frame_id
+        for e in events:
+            level = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)[min(e.alarm_index, 2)]
+            text = ("not measured" if e.bridges_measured == 0 else
+                    f"peak {e.peak_load_n / 1e3:.1f} kN, dynamic ratio {e.dynamic_ratio:.2f}"
+                    + (f", above {e.alarm_level_n / 1e3:.0f} kN" if e.alarm_index else ""))
+            values = [KeyValue(key=k, value=f"{v:.9g}" if isinstance(v, float) else str(v))
+                      for k, v in e.as_dict().items()]
+            msg.status.append(DiagnosticStatus(level=level, name=f"railsim wheel detector: wheel {e.wheel}",
+                                               message=text, hardware_id="railsim_wild", values=values))
+        return msg
+
+
+class CombinedBuilder:
+    """MessageBuilder plus InstrumentMessages behind MessageBuilder's interface (the node and the
+    offline recorder use it unchanged)."""
+
+    def __init__(self, core: MessageBuilder, instruments: InstrumentMessages):
+        self.core, self.instruments = core, instruments
+        self.sim = core.sim
+        self.topic_map = core.topic_map
+
+    def topic_types(self) -> dict[str, str]:
+        return {**self.core.topic_types(), **self.instruments.topic_types()}
+
+    def qos(self) -> dict[str, object]:
+        return {**self.core.qos(), **self.instruments.qos()}
+
+    def topic_of(self, key: str) -> list[str]:
+        return self.core.topic_of(key)
+
+    def reset(self) -> None:
+        self.core.reset()
+        self.instruments.reset()
+
+    def messages(self, block) -> list[tuple[str, object, int]]:
+        out = self.core.messages(block) + self.instruments.messages(block)
+        out.sort(key=_STAMP_KEY)
+        return out
+
+
+def recording_builder(sim: Simulation, iset: InstrumentSet, topic_map: TopicMap | None = None) -> CombinedBuilder:
+    """The builder McapSink(builder=...) records: the core's topics and the instruments'."""
+    from .topics import load_topic_map
+    tm = topic_map if topic_map is not None else load_topic_map()
+    return CombinedBuilder(MessageBuilder(sim, tm), InstrumentMessages(iset, tm.frame_id))
+
+
+def build_simulation(scenario: Scenario, topic_map: TopicMap, instruments_file: str | None = None,
+                     instrument_overrides=()) -> tuple[Simulation, MessageBuilder | CombinedBuilder]:
+    """The node's and the recorder's hook: without an instruments file, Simulation + MessageBuilder
+    as before; with one, the instrumented simulation and both builders."""
+    if not instruments_file and not instrument_overrides:
+        sim = Simulation(scenario)
+        return sim, MessageBuilder(sim, topic_map)
+    sim, iset = instrumented_simulation(scenario, load_instruments(instruments_file or None, instrument_overrides))
+    return sim, recording_builder(sim, iset, topic_map)

@@ -1,0 +1,89 @@
+"""The instruments on the track: what a wheel impact load detector sees of one and two wheels."""
+
+import numpy as np
+import pytest
+from instrument_helpers import MID_CRIB_4_M, SPEED_M_S, run_instrumented
+
+ROUND = "wheel.flats=[]"
+
+
+@pytest.fixture(scope="module")
+def single():
+    # One round wheel from x = 1.5 m past the whole site (cribs 1-5 end at x = 3.26 m).
+    return run_instrumented(ROUND, "vehicle.start_position_m=1.5", duration_s=0.07)
+
+
+def test_round_wheel_reads_its_static_load(single):
+    sim, iset, signals = single
+    (w,) = iset.summary()["wheels"]
+    static = sim.static_wheel_load_n[0]
+    assert w["complete"] and w["bridges_measured"] == 4  # cribs 2 (partly behind the start) .. 5
+    assert w["peak_load_n"] == pytest.approx(static, rel=0.03)
+    assert w["mean_load_n"] == pytest.approx(static, rel=0.01)
+    assert w["alarm_index"] == 0
+    t, load = signals["crib_4"]
+    # Outside the crib the bridge reads (almost) nothing: the load is the shear difference.
+    x = 1.5 + SPEED_M_S * t
+    assert np.abs(load[x > 3.0, 0]).max() < 0.05 * static
+
+
+def test_signals_have_the_instrument_rates_and_units(single):
+    _, iset, signals = single
+    for spec in iset.config.instruments:
+        t, v = signals[spec.name]
+        assert v.shape == (t.size, len(spec.channels))
+        assert np.allclose(np.diff(t), 1.0 / spec.rate_hz)
+    t, acc = signals["sleeper_4_acc"]
+    assert 0.1 < np.abs(acc).max() < 100.0  # m/s^2 of a sleeper under a round wheel at 100 km/h
+    _, pad = signals["pad_4"]
+    assert 0.2 * 1e5 < pad.max() < 0.5 * 1e5  # a pad carries a share of the 100 kN wheel
+
+
+def test_flat_impact_at_the_passing_time():
+    # The flat's first contact at t = 10 ms, in the middle of crib 4.
+    t_hit = 0.01
+    sim, iset, signals = run_instrumented(
+        f"vehicle.start_position_m={MID_CRIB_4_M - SPEED_M_S * t_hit}", f"wheel.first_flat_contact_time_s={t_hit}",
+        duration_s=0.02)
+    (w,) = iset.summary()["wheels"]
+    core = sim.summary()
+    assert w["peak_bridge"] == "crib_4"
+    assert t_hit < w["peak_time_s"] < t_hit + 4e-3
+    # The detector's peak is the core's contact force peak, seen through the 20 kHz filter.
+    assert w["peak_time_s"] == pytest.approx(core["peak_contact_force_time_s"], abs=3e-4)
+    assert w["dynamic_ratio"] > 2.5 and w["alarm_index"] >= 1
+    t, load = signals["crib_4"]
+    assert load[t < t_hit - 2e-3, 0].max() == pytest.approx(sim.static_wheel_load_n[0], rel=0.03)
+
+
+def _pad_peaks(signals, sim, sleeper_x_m):
+    """Peak pad force while each wheel is within half a bay of the sleeper."""
+    t, pad = signals["pad_4"]
+    x0 = sim.scenario.vehicle.start_position_m + sim.wheel_offset_m
+    out = []
+    for x in x0:
+        near = np.abs(x + SPEED_M_S * t - sleeper_x_m) < 0.27
+        out.append(pad[near, 0].max())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("spacing_m, interact", [(4.0, False), (1.0, True)])
+def test_two_wheels(single, spacing_m, interact):
+    """4 m apart each wheel loads the track as if alone; 1 m apart the rail shares each wheel's
+    bowl with the other: pads and deflections see both, the crib bridges still see one wheel."""
+    sim1, _, sig1 = single
+    sim, iset, signals = run_instrumented(
+        ROUND, "vehicle.start_position_m=1.5", "train.layout=bogie", f"train.axle_spacing_m={spacing_m}",
+        duration_s=(1.9 + spacing_m) / SPEED_M_S)
+    sleeper_x = 4 * sim.system.bay_m
+    alone = _pad_peaks(sig1, sim1, sleeper_x)[0]
+    pads = _pad_peaks(signals, sim, sleeper_x)
+    deflection_ratio = sim.static_rail_deflection_m / sim1.static_rail_deflection_m[0]
+    if interact:
+        assert (pads > 1.2 * alone).all() and (deflection_ratio > 1.2).all()
+    else:
+        assert pads == pytest.approx([alone, alone], rel=0.02)
+        assert deflection_ratio == pytest.approx([1.0, 1.0], abs=0.02)
+    wheels = iset.summary()["wheels"]
+    assert all(w["complete"] for w in wheels)
+    assert [w["peak_load_n"] for w in wheels] == pytest.approx(list(sim.static_wheel_load_n), rel=0.04)
