@@ -34,3 +34,4 @@ railsim_node:
     rerun: "off"                      # off | save | spawn | connect | serve, e.g. "spawn,save"
     rerun_path: ""
     rerun_url: ""
+    rerun_bind: "127.0.0.1:9876"      # where spawn's viewer / serve's gRPC server listen

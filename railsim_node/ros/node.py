@@ -222,11 +222,13 @@ class RailsimNode(Node):
         mode = self._p("rerun")
         if not mode or mode == "off":
             return
-        from ..viz.rerun_sink import RerunSink  # issue 6; ValueError on a bad mode (caught in main)
+        from ..viz.rerun_sink import RerunSink, parse_bind  # issue 6; ValueError on a bad mode (caught in main)
         path = self._p("rerun_path") or None
         if path is None and self._recorder is not None:  # pair it with the recording: same name, .rrd
             path = self._recorder.paths[0].with_suffix(".rrd")
-        self._rerun = RerunSink.for_mode(mode, self.sim, path=path, url=self._p("rerun_url") or None)
+        bind, port = parse_bind(self._p("rerun_bind"))
+        self._rerun = RerunSink.for_mode(mode, self.sim, path=path, url=self._p("rerun_url") or None,
+                                         bind=bind, port=port)
 
     def close_sinks(self) -> None:
         for sink in (self._recorder, self._rerun):

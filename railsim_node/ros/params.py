@@ -39,7 +39,7 @@ REBUILD = set(SCENARIO_KEYS) - {"duration_s"}
 
 STARTUP_ONLY = {"scenario_file", "scenario_set", "topic_map", "record_path", "record_topics",
                 "record_compression", "record_split_size_mb", "record_split_duration_s",
-                "record_flush_interval_s", "rerun", "rerun_path", "rerun_url"}
+                "record_flush_interval_s", "rerun", "rerun_path", "rerun_url", "rerun_bind"}
 
 DEFAULT_RECORD_PATH = "recordings/{scenario}-{utc}.mcap"
 
@@ -77,6 +77,8 @@ NODE_SETTINGS = [
     NodeSetting("rerun_path", "", "the .rrd file for rerun=save; '' = the recording's name with .rrd "
                                   "(or recordings/<scenario>-<utc>.rrd without a recording)"),
     NodeSetting("rerun_url", "", "viewer URL for rerun=connect; '' = rerun+http://127.0.0.1:9876/proxy"),
+    NodeSetting("rerun_bind", "127.0.0.1:9876", "HOST:PORT where rerun=spawn's viewer and rerun=serve's gRPC "
+                                               "server listen (0.0.0.0:9876 = every interface)"),
 ]
 
 

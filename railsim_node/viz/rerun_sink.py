@@ -43,6 +43,16 @@ def _fresh_path(directory: Path, name: str) -> Path:
     return path
 
 
+def parse_bind(text: str) -> tuple[str, int]:
+    """"127.0.0.1:9876" -> ("127.0.0.1", 9876): where spawn's viewer and serve's server listen."""
+    host, sep, port = str(text).strip().rpartition(":")
+    host = host.strip("[]")  # [::1]:9876
+    if not sep or not host or not port.isdigit() or not 1 <= int(port) <= 65535:
+        raise ValueError(f"rerun_bind: {text!r} is not HOST:PORT with a port in [1, 65535] "
+                         f"(e.g. 127.0.0.1:9876; 0.0.0.0:9876 for every interface)")
+    return host, int(port)
+
+
 def parse_modes(mode: str | list[str] | tuple[str, ...]) -> set[str]:
     """"spawn,save" -> {"spawn", "save"}; raises ValueError naming the allowed values."""
     parts = mode if isinstance(mode, (list, tuple)) else str(mode).replace("+", ",").split(",")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from viz_helpers import rrd_column, verify
+from viz_helpers import listening_hosts, rrd_column, verify
 
 from railsim_node.sim import Simulation
 from railsim_node.viz import scene
@@ -96,12 +96,17 @@ def test_modes_parse_and_save(short_scenario, tmp_path):
     verify(sink.path)
 
 
-def test_serve_listens_on_localhost(short_scenario, tmp_path):
+@pytest.mark.parametrize("bind", [None, "127.0.0.2"])
+def test_serve_listens_on_localhost(short_scenario, tmp_path, bind):
+    """By default the server listens on 127.0.0.1 only; a named address is used as given."""
     sim = Simulation(short_scenario)
     port = scene.free_port()
-    sink = RerunSink.for_mode("serve,save", sim, path=tmp_path / "s.rrd", port=port)
+    kw = {} if bind is None else {"bind": bind}
+    sink = RerunSink.for_mode("serve,save", sim, path=tmp_path / "s.rrd", port=port, **kw)
+    host = bind or "127.0.0.1"
     try:
-        assert "127.0.0.1" in sink.server_uri and str(port) in sink.server_uri
+        assert host in sink.server_uri and str(port) in sink.server_uri
+        assert listening_hosts(port) == {host}  # the socket itself, not just the URL
         sink.write(sim.step(200))
     finally:
         sink.close()
@@ -118,6 +123,7 @@ def test_connect_streams_to_a_running_viewer(short_scenario, tmp_path):
     except RuntimeError as exc:  # pragma: no cover - machines without any Vulkan
         pytest.skip(f"no headless viewer here: {exc}")
     with viewer:
+        assert listening_hosts(viewer.port) == {"127.0.0.1"}  # rerun alone would listen on 0.0.0.0
         sink = RerunSink.for_mode("connect,save", sim, path=tmp_path / "c.rrd", url=viewer.url)
         sink.write(sim.step(1000))
         sink.close()

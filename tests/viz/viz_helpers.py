@@ -58,3 +58,25 @@ def snapshot(argv: list[str], capsys) -> None:
     if code != 0 and "graphics adapter" in err:  # pragma: no cover
         pytest.skip("no Vulkan adapter (install mesa-vulkan-drivers)")
     assert code == 0, err
+
+
+def listening_hosts(port: int) -> set[str]:
+    """The local addresses of the TCP sockets listening on `port` (from /proc/net/tcp{,6})."""
+    import ipaddress
+
+    hosts = set()
+    for name, width in (("/proc/net/tcp", 8), ("/proc/net/tcp6", 32)):
+        try:
+            lines = Path(name).read_text().splitlines()[1:]
+        except OSError:  # pragma: no cover - no IPv6
+            continue
+        for line in lines:
+            local, state = line.split()[1], line.split()[3]
+            addr, p = local.split(":")
+            if state != "0A" or int(p, 16) != port:  # 0A = LISTEN
+                continue
+            raw = bytes.fromhex(addr)
+            # /proc prints each 32-bit word little-endian.
+            raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
+            hosts.add(str(ipaddress.ip_address(raw)))
+    return hosts

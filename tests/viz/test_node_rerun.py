@@ -1,0 +1,67 @@
+"""The node's `rerun` parameter, end to end: railsim-node in a subprocess (its own ROS_DOMAIN_ID,
+discovery on localhost only) saving an .rrd and serving gRPC at once; bad values end it with one line."""
+
+from __future__ import annotations
+
+import os
+import random
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from viz_helpers import listening_hosts, verify
+
+from railsim_node.viz import scene
+
+NODE = Path(sys.executable).with_name("railsim-node")
+FIELD_RATE_HZ, DURATION_S = 200.0, 0.2
+
+
+def _node(tmp_path: Path, **params) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.Random(os.getpid() ^ time.time_ns()).randrange(1, 102)),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env.pop("ROS_LOCALHOST_ONLY", None)
+    base = {"dt_s": "1e-5", "duration_s": str(DURATION_S), "output_rate_hz": "2000.0",
+            "field_rate_hz": str(FIELD_RATE_HZ), "record_path": "''", "real_time_factor": "0.0"}
+    args = [str(NODE), "--ros-args"]
+    for k, v in {**base, **params}.items():
+        args += ["-p", f"{k}:={v}"]
+    return subprocess.Popen(args, env=env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def test_node_saves_and_serves_at_once(tmp_path):
+    port = scene.free_port()
+    rrd = tmp_path / "node.rrd"
+    proc = _node(tmp_path, rerun="save,serve", rerun_path=str(rrd), rerun_bind=f"127.0.0.1:{port}")
+    seen: set[str] = set()
+    try:
+        deadline = time.monotonic() + 60
+        while proc.poll() is None and time.monotonic() < deadline:
+            seen |= listening_hosts(port)
+            time.sleep(0.05)
+        out = proc.communicate(timeout=30)[0]
+    finally:
+        if proc.poll() is None:  # pragma: no cover
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, out
+    assert seen == {"127.0.0.1"}, out  # the gRPC server was up during the run, on localhost only
+    verify(rrd)
+    rows = scene.rrd_entity_rows(rrd)
+    assert rows["/world/rail"] == round(DURATION_S * FIELD_RATE_HZ)
+    assert rows["/plots/contact_force/wheel_0"] == round(DURATION_S * 2000.0)
+    assert scene.rrd_time_range(rrd)[1] == pytest.approx(DURATION_S)
+
+
+@pytest.mark.parametrize("param, value, words", [("rerun", "screen", "allowed: off, save, spawn"),
+                                                 ("rerun_bind", "localhost", "HOST:PORT")])
+def test_bad_rerun_values_end_the_node_with_one_line(tmp_path, param, value, words):
+    proc = _node(tmp_path, **{"rerun": "save", param: value})
+    out = proc.communicate(timeout=60)[0]
+    assert proc.returncode != 0
+    errors = [ln for ln in out.splitlines() if "error" in ln.lower()]
+    assert len(errors) == 1 and param in errors[0] and words in errors[0], out
+    assert "Traceback" not in out
+    assert not list(tmp_path.rglob("*.rrd"))
