@@ -16,17 +16,16 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from ..cli import CommandError
-    from ..viz.recording_data import RecordingDataError, load_recording
+    from ..viz.recording_data import load_recording
     from ..viz.report import make_report
+    from .view import one_line_errors
 
     if args.zoom_ms < 0:
         raise CommandError(f"--zoom-ms: {args.zoom_ms} must be >= 0")
-    try:
+    with one_line_errors():
         data = load_recording(args.recording, with_frames=False)
-    except RecordingDataError as exc:
-        raise CommandError(str(exc)) from exc
-    report = make_report(data.series, args.output, observed_sleepers=data.observed_sleepers,
-                         title=f"{data.scenario.name}: {args.recording.name}", zoom_half_s=args.zoom_ms * 1e-3)
+        report = make_report(data.series, args.output, observed_sleepers=data.observed_sleepers,
+                             title=f"{data.scenario.name}: {args.recording.name}", zoom_half_s=args.zoom_ms * 1e-3)
     for p in report.paths:
         print(p)
     return 0

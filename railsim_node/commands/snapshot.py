@@ -7,7 +7,7 @@ from __future__ import annotations
 import tempfile
 from pathlib import Path
 
-from .view import add_scene_arguments, settings_from_args
+from .view import add_scene_arguments, one_line_errors, settings_from_args
 
 
 def _size(text: str) -> tuple[int, int]:
@@ -37,7 +37,6 @@ def run(args) -> int:
     from ..cli import CommandError
     from ..viz import scene
     from ..viz.convert import rrd_from_recording
-    from ..viz.recording_data import RecordingDataError
 
     try:
         size = _size(args.window_size)
@@ -49,10 +48,8 @@ def run(args) -> int:
         rrd = args.input
         if args.input.suffix.lower() == ".mcap":
             rrd = Path(tmp) / "scene.rrd"
-            try:
+            with one_line_errors():
                 rrd_from_recording(args.input, rrd, settings=settings_from_args(args))
-            except RecordingDataError as exc:
-                raise CommandError(str(exc)) from exc
         elif args.input.suffix.lower() != ".rrd":
             raise CommandError(f"{args.input}: expected a .rrd or .mcap file")
         span = scene.rrd_time_range(rrd)
@@ -62,6 +59,8 @@ def run(args) -> int:
         if outside:
             raise CommandError(f"--at {outside[0]:g}: outside the recording's sim time "
                                f"[{span[0]:.6g}, {span[1]:.6g}] s")
+        with one_line_errors():
+            args.output.mkdir(parents=True, exist_ok=True)
         try:
             paths = scene.screenshots(rrd, args.times, args.output, window_size=size,
                                       whole_window=args.whole_window)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 
 
@@ -29,6 +30,20 @@ def settings_from_args(args):
         raise CommandError(str(exc)) from exc
 
 
+@contextmanager
+def one_line_errors():
+    """A recording that lacks something, or a path that cannot be read or written: one line."""
+    from ..cli import CommandError
+    from ..viz.recording_data import RecordingDataError
+
+    try:
+        yield
+    except RecordingDataError as exc:
+        raise CommandError(str(exc)) from exc
+    except OSError as exc:
+        raise CommandError(f"{exc.filename or ''}: {exc.strerror or exc}") from exc
+
+
 def register(sub) -> None:
     p = sub.add_parser("view", help="build the rerun 3D scene (.rrd) of an MCAP recording")
     p.add_argument("recording", type=Path, help="MCAP file written by `railsim simulate --mcap` or the node")
@@ -38,13 +53,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..cli import CommandError
     from ..viz.convert import rrd_from_recording
-    from ..viz.recording_data import RecordingDataError
 
-    try:
+    with one_line_errors():
         frames, samples = rrd_from_recording(args.recording, args.output, settings=settings_from_args(args))
-    except RecordingDataError as exc:
-        raise CommandError(str(exc)) from exc
     print(f"{args.output}: {frames} frames, {samples} samples (open with: rerun {args.output})")
     return 0

@@ -133,3 +133,25 @@ def test_view_draws_the_vehicle_like_the_live_run(short_scenario, run_sim, tmp_p
         if "car_body" not in entity:  # the body hardly moves in 10 ms; the rest must (or this means nothing)
             assert np.ptp(a[:, 2]) > 1e-5, entity
         np.testing.assert_allclose(b, a, atol=2e-6, err_msg=entity)
+
+
+def test_simulate_writes_the_scene(tmp_path, capsys):
+    """`railsim simulate --rrd`: 20 ms at 2 kHz snapshots and 10 kHz samples."""
+    rrd = tmp_path / "sim.rrd"
+    assert main(["simulate", "--set", "solver.dt_s=1e-5", "--set", "solver.duration_s=0.02", "--rrd", str(rrd)]) == 0
+    verify(rrd)
+    rows = scene.rrd_entity_rows(rrd)
+    assert rows["/world/rail"] == rows["/world/wheel_0"] == 40
+    assert rows["/plots/contact_force/wheel_0"] == 200
+
+
+@pytest.mark.parametrize("argv", [["view", "{mcap}", "-o", "/proc/railsim/x.rrd"],
+                                  ["report", "{mcap}", "-o", "/proc/railsim"],
+                                  ["view", "{rrd}", "-o", "{tmp}/x.rrd"],
+                                  ["view", "{mcap}", "-o", "{tmp}/x.rrd", "--scale", "-1"]])
+def test_bad_paths_and_values_are_one_line(short_files, tmp_path, capsys, argv):
+    rrd, mcap = short_files[0], short_files[1]
+    argv = [a.format(mcap=mcap, rrd=rrd, tmp=tmp_path) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"railsim {argv[0]}: error: "), err
