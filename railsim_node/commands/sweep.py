@@ -1,0 +1,196 @@
+"""`railsim simulate --sweep FILE`: many scenarios, in parallel, resumable.
+
+Per case (sweep_spec.py) one MCAP recording (recordings/<id>.mcap) and one summary row. A row
+is written (rows/<id>.json, atomically) only when its case has finished, and summary.csv is
+rebuilt from the rows after every case; so an interrupted sweep, started again with the same
+command, runs only the cases without a row (a half-written recording is overwritten).
+
+Local: a pool of `--workers` processes (default: every core; 1 = in this process). Distributed:
+`--scheduler tcp://HOST:PORT` submits each case to an existing Dask distributed scheduler; its
+workers need railsim installed and must see the output folder (shared file system), since each
+worker writes its case's recording; the rows are written here.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from pathlib import Path
+from types import SimpleNamespace
+
+from .sweep_spec import Case, Sweep, load_sweep
+
+FIRST_COLUMNS = ["id", "name", "status", "error"]
+FIGURES = ["static_wheel_load_n", "peak_contact_force_n", "peak_contact_force_time_s", "longest_contact_loss_s",
+           "peak_sleeper_acceleration_g", "peak_rail_deflection_m", "detector_peak_load_n", "detector_peak_wheel",
+           "detector_peak_time_s", "detector_dynamic_ratio", "detector_alarm_level_n", "detector_wheels_in_alarm",
+           "detector_wheels_measured", "n_wheels", "dt_s", "sim_time_s", "steps", "wall_time_s", "recording"]
+
+
+def _detector_columns(inst: dict | None) -> dict:
+    if not inst:
+        return {}
+    measured = [w for w in inst["wheels"] if w["bridges_measured"] and not math.isnan(w["peak_load_n"])]
+    if not measured:
+        return {"detector_wheels_measured": 0}
+    worst = max(measured, key=lambda w: w["peak_load_n"])
+    return {"detector_peak_load_n": worst["peak_load_n"], "detector_peak_wheel": worst["wheel"],
+            "detector_peak_time_s": worst["peak_time_s"], "detector_dynamic_ratio": worst["dynamic_ratio"],
+            "detector_alarm_level_n": max(w["alarm_level_n"] for w in measured),
+            "detector_wheels_in_alarm": sum(1 for w in measured if w["alarm_index"] > 0),
+            "detector_wheels_measured": len(measured)}
+
+
+def summary_row(case: Case, summary: dict) -> dict:
+    row = {"id": case.id, "name": case.name, "status": "failed" if "error" in summary else "ok",
+           "error": summary.get("error", ""), **case.params}
+    row.update({k: summary[k] for k in FIGURES if k in summary})
+    row["n_wheels"] = len(summary.get("wheels", [])) or 1
+    row.update(_detector_columns(summary.get("instruments")))
+    row["recording"] = case.recording or ""
+    return row
+
+
+def run_case(case: Case) -> dict:
+    """Run one case to its end (in a worker process, local or Dask) and return its row."""
+    from ..instruments import load_instruments
+    from ..sim import load_scenario
+    from .simulate import build_simulation, execute, open_sinks
+
+    scenario = load_scenario(case.scenario, case.overrides)
+    config = load_instruments(case.instruments, case.instrument_set) if case.instruments else None
+    sim, iset = build_simulation(scenario, config)
+    final = Path(case.recording) if case.recording else None
+    partial = final.with_name(final.stem + ".partial.mcap") if final else None
+    if partial:
+        partial.parent.mkdir(parents=True, exist_ok=True)
+    sinks = open_sinks(SimpleNamespace(mcap=partial, rrd=None), sim, iset)
+    summary = execute(sim, sinks, None, iset)
+    if partial:
+        partial.replace(final)  # complete (also after a solver failure: the file holds the run so far)
+    return summary_row(case, summary)
+
+
+class SweepOutput:
+    """rows/<id>.json per finished case and summary.csv of all of them."""
+
+    def __init__(self, sweep: Sweep):
+        self.sweep = sweep
+        self.dir = Path(sweep.out_dir)
+        self.rows_dir = self.dir / "rows"
+        self.rows_dir.mkdir(parents=True, exist_ok=True)
+        (self.dir / "recordings").mkdir(exist_ok=True)
+        (self.dir / "cases.json").write_text(json.dumps([c.as_dict() for c in sweep.cases], indent=1) + "\n")
+
+    def done_ids(self) -> set[str]:
+        return {p.stem for p in self.rows_dir.glob("*.json")}
+
+    def add(self, row: dict) -> None:
+        path = self.rows_dir / f"{row['id']}.json"
+        tmp = path.with_suffix(".tmp")
+        tmp.write_text(json.dumps(row) + "\n")
+        os.replace(tmp, path)  # a row is there whole or not at all
+        self.write_csv()
+
+    def rows(self) -> list[dict]:
+        """The finished rows of this sweep's cases, in case order."""
+        ids = {c.id for c in self.sweep.cases}
+        return [json.loads(p.read_text()) for p in sorted(self.rows_dir.glob("*.json")) if p.stem in ids]
+
+    def write_csv(self) -> Path:
+        rows = self.rows()
+        columns = FIRST_COLUMNS + list(self.sweep.param_keys) + FIGURES
+        path = self.dir / "summary.csv"
+        tmp = path.with_suffix(".tmp")
+        with tmp.open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=columns, extrasaction="ignore")
+            w.writeheader()
+            for row in rows:
+                w.writerow({k: json.dumps(v) if isinstance(v, (list, dict)) else v for k, v in row.items()})
+        os.replace(tmp, path)
+        return path
+
+
+def _report(out: SweepOutput, row: dict, done: int, total: int) -> None:
+    peak = row.get("detector_peak_load_n", row.get("peak_contact_force_n", float("nan")))
+    print(f"[{done}/{total}] {row['id']} {row['status']}: peak {peak / 1e3:.1f} kN "
+          f"({row.get('wall_time_s', 0.0):.1f} s)" + (f" - {row['error']}" if row["error"] else ""), flush=True)
+    out.add(row)
+
+
+def _run_local(pending: list[Case], workers: int, on_row) -> None:
+    if workers <= 1 or len(pending) <= 1:
+        for case in pending:
+            on_row(run_case(case))
+        return
+    # spawn: workers start clean (no copied numba/ROS state of this process)
+    with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=get_context("spawn")) as pool:
+        futures = [pool.submit(run_case, c) for c in pending]
+        try:
+            for fut in as_completed(futures):
+                on_row(fut.result())
+        except BaseException:
+            for fut in futures:
+                fut.cancel()
+            raise
+
+
+def _run_dask(pending: list[Case], address: str, on_row) -> None:
+    from ..cli import CommandError
+    try:
+        from distributed import Client
+        from distributed import as_completed as dask_completed
+    except ImportError:
+        raise CommandError("--scheduler: needs the 'distributed' package (pip install distributed)") from None
+    try:
+        client = Client(address, timeout="10s")
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise CommandError(f"--scheduler {address}: cannot connect ({exc})") from None
+    try:
+        futures = [client.submit(run_case, c, key=f"railsim-{c.id}", pure=False) for c in pending]
+        for fut in dask_completed(futures):
+            on_row(fut.result())
+    finally:
+        client.close()
+
+
+def run_sweep(args) -> int:
+    from ..cli import CommandError
+    if args.scenario or args.from_recording or args.overrides or args.mcap or args.rrd or args.instruments \
+            or args.instrument_overrides:
+        raise CommandError("--sweep: put scenario, set, instruments and recording choices in the sweep file "
+                           "(--scenario, --set, --mcap, --rrd, --instruments are for single runs)")
+    if args.workers < 0:
+        raise CommandError(f"--workers: {args.workers} is outside the allowed range [0, inf) (0: every core)")
+    sweep = load_sweep(args.sweep, args.out)
+    out = SweepOutput(sweep)
+    done = out.done_ids()
+    pending = [c for c in sweep.cases if c.id not in done]
+    total = len(sweep.cases)
+    where = f"Dask scheduler {args.scheduler}" if args.scheduler else \
+        f"{min(args.workers or os.cpu_count() or 1, max(len(pending), 1))} local worker(s)"
+    print(f"sweep {sweep.name}: {total} cases, {total - len(pending)} already done, {len(pending)} to run "
+          f"on {where}; output in {out.dir}", flush=True)
+    count = [total - len(pending)]
+
+    def on_row(row: dict) -> None:
+        count[0] += 1
+        _report(out, row, count[0], total)
+
+    started = time.perf_counter()
+    if pending:
+        if args.scheduler:
+            _run_dask(pending, args.scheduler, on_row)
+        else:
+            _run_local(pending, args.workers or os.cpu_count() or 1, on_row)
+    csv_path = out.write_csv()
+    failed = sum(1 for row in out.rows() if row["status"] != "ok")
+    print(f"sweep {sweep.name}: {len(pending)} cases run in {time.perf_counter() - started:.1f} s; "
+          f"summary {csv_path}" + (f"; {failed} failed" if failed else ""), file=sys.stdout)
+    return 1 if failed else 0

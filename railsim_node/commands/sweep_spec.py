@@ -1,0 +1,170 @@
+"""Sweep files (`railsim simulate --sweep FILE`): a grid and/or a list of scenario cases.
+
+    name: flats_and_speeds        # output folder sweeps/<name> unless --out
+    scenario: null                # base scenario file (null: the paper's case)
+    set: [solver.dt_s=1e-5]       # overrides for every case (as --set)
+    instruments: default          # null: none; default: msgs_config/instruments.yaml; or a file
+    instrument_set: []            # overrides of the instruments (as --instrument-set)
+    record: true                  # one MCAP recording per case
+    grid:                         # every combination of these values ...
+      vehicle.speed_kmh: [60, 100]
+      wheel.flats: [[], [{length_m: 0.05, angle_deg: 0.0, shape: sharp}]]
+    cases:                        # ... for each of these cases (a list of KEY: value mappings)
+      - {name: light, vehicle.car_body_mass_kg: 6000}
+
+Relative file names are taken from the sweep file's folder first, then from the current one.
+Each case gets a stable id, NNNN-<hash of what it runs>: an edited case is a new case, so a
+resumed sweep never mistakes an old result for it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import yaml
+
+from ..sim import ParameterError, load_scenario
+
+TOP_KEYS = {"name", "scenario", "set", "instruments", "instrument_set", "record", "grid", "cases"}
+DEFAULT_INSTRUMENTS = "default"
+
+
+@dataclass(frozen=True)
+class Case:
+    """One scenario of a sweep, everything a worker needs (plain data: it is pickled)."""
+
+    id: str
+    index: int
+    name: str
+    params: dict  # the swept keys and their values
+    scenario: str | None
+    overrides: tuple[str, ...]
+    instruments: str | None
+    instrument_set: tuple[str, ...]
+    recording: str | None  # final MCAP path, or None
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Sweep:
+    name: str
+    out_dir: Path
+    cases: tuple[Case, ...]
+    param_keys: tuple[str, ...]  # every swept key, in order of first appearance
+
+
+def _resolve(where: str, value, base: Path) -> str | None:
+    if value is None:
+        return None
+    if not isinstance(value, str) or not value:
+        raise ParameterError(f"sweep {where}: {value!r} must be a file name or null")
+    p = Path(value)
+    for cand in ((p,) if p.is_absolute() else (base / p, p)):
+        if cand.is_file():
+            return str(cand.resolve())
+    raise ParameterError(f"sweep {where}: file {value} not found (looked beside the sweep file and here)")
+
+
+def _string_list(where: str, value) -> tuple[str, ...]:
+    if value is None:
+        return ()
+    if not isinstance(value, list) or not all(isinstance(v, str) and "=" in v for v in value):
+        raise ParameterError(f"sweep {where}: expected a list of KEY=VALUE strings, got {value!r}")
+    return tuple(value)
+
+
+def _grid_points(grid) -> list[dict]:
+    if grid is None:
+        return [{}]
+    if not isinstance(grid, dict) or not grid:
+        raise ParameterError("sweep grid: expected a mapping KEY: [values, ...]")
+    for key, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise ParameterError(f"sweep grid.{key}: expected a non-empty list of values")
+    keys = list(grid)
+    return [dict(zip(keys, combo)) for combo in itertools.product(*(grid[k] for k in keys))]
+
+
+def _case_list(cases) -> list[tuple[str, dict]]:
+    if cases is None:
+        return [("", {})]
+    if not isinstance(cases, list) or not cases:
+        raise ParameterError("sweep cases: expected a non-empty list of mappings")
+    out = []
+    for i, c in enumerate(cases):
+        if not isinstance(c, dict):
+            raise ParameterError(f"sweep cases[{i}]: expected a mapping KEY: value")
+        c = dict(c)
+        name = c.pop("name", "")
+        if not isinstance(name, str):
+            raise ParameterError(f"sweep cases[{i}].name: {name!r} must be a string")
+        out.append((name, c))
+    return out
+
+
+def _override(key: str, value) -> str:
+    return f"{key}={json.dumps(value)}"  # JSON is YAML: the scenario loader parses it back exactly
+
+
+def _case_id(index: int, payload: dict) -> str:
+    digest = hashlib.sha1(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:8]
+    return f"{index:04d}-{digest}"
+
+
+def load_sweep(path: Path, out_dir: Path | None = None) -> Sweep:
+    """Read, expand and check a sweep file (every case's scenario is built and checked here, so
+    a bad value stops the sweep before anything runs)."""
+    try:
+        data = yaml.safe_load(Path(path).read_text())
+    except OSError as exc:
+        raise ParameterError(f"--sweep {path}: {exc.strerror or exc}") from None
+    except yaml.YAMLError as exc:
+        raise ParameterError(f"--sweep {path}: not valid YAML ({exc})") from None
+    if not isinstance(data, dict):
+        raise ParameterError(f"--sweep {path}: expected a mapping at the top")
+    unknown = set(data) - TOP_KEYS
+    if unknown:
+        raise ParameterError(f"sweep {sorted(unknown)[0]}: unknown key (known: {', '.join(sorted(TOP_KEYS))})")
+    base = Path(path).resolve().parent
+    name = data.get("name") or Path(path).stem
+    if not isinstance(name, str) or "/" in name:
+        raise ParameterError(f"sweep name: {name!r} must be a name without '/'")
+    out_dir = Path(out_dir) if out_dir is not None else Path("sweeps") / name
+    recordings_dir = (out_dir / "recordings").resolve()
+    scenario = _resolve("scenario", data.get("scenario"), base)
+    inst = data.get("instruments")
+    if inst == DEFAULT_INSTRUMENTS:
+        from ..instruments.config import DEFAULT_INSTRUMENTS_FILE
+        inst = str(DEFAULT_INSTRUMENTS_FILE)
+    else:
+        inst = _resolve("instruments", inst, base)
+    inst_set = _string_list("instrument_set", data.get("instrument_set"))
+    if inst is not None:
+        from ..instruments import load_instruments
+        load_instruments(inst, inst_set)  # checked once, here
+    base_set = _string_list("set", data.get("set"))
+    record = data.get("record", True)
+    if not isinstance(record, bool):
+        raise ParameterError(f"sweep record: {record!r} must be true or false")
+    cases, keys = [], []
+    for (case_name, case_params), point in itertools.product(_case_list(data.get("cases")),
+                                                             _grid_points(data.get("grid"))):
+        params = {**case_params, **point}
+        overrides = base_set + tuple(_override(k, v) for k, v in params.items())
+        index = len(cases)
+        payload = {"scenario": scenario, "overrides": overrides, "instruments": inst, "instrument_set": inst_set}
+        case_id = _case_id(index, payload)
+        try:
+            load_scenario(scenario, overrides)
+        except ParameterError as exc:
+            raise ParameterError(f"sweep case {index} ({case_name or params}): {exc}") from None
+        keys += [k for k in params if k not in keys]
+        cases.append(Case(case_id, index, case_name, params, scenario, overrides, inst, inst_set,
+                          str(recordings_dir / f"{case_id}.mcap") if record else None))
+    return Sweep(name, out_dir, tuple(cases), tuple(keys))
