@@ -7,6 +7,13 @@ Targets (issue 2): real-time factor >= 1 at dt = 1e-5 with the peak force within
 dt = 1e-6 run, >= 0.1 at dt = 1e-6, on one core; cost per simulated second flat in run length.
 Times are CPU seconds of this process (time.process_time), so other load on the machine disturbs
 them less than wall time; compile time is excluded by a warm-up run.
+
+The issue states its targets on a machine where the direct loop (two scipy sparse LU solves and
+the K, C products per step on the full ~1,000-DOF model) costs 170 us per step. Machines differ
+(and shared ones are loaded), so the same direct loop is measured here, in this process, and the
+core's cost is also given as a speed-up over it and as the real-time factor it implies on the
+issue's machine (170 us / direct-loop cost here, times the factor measured here). The targets
+become: speed-up >= 17 over the direct loop (10 us per step there) at dt 1e-5 and at 1e-6.
 """
 
 from __future__ import annotations
@@ -15,7 +22,12 @@ import argparse
 import resource
 import time
 
+import numpy as np
+import scipy.sparse.linalg as spla
+
 from railsim_node.sim import Simulation, load_scenario
+
+ISSUE_DIRECT_LOOP_US = 170.0  # the issue's figure for the direct loop on its machine
 
 
 def rss_mb() -> float:
@@ -35,18 +47,45 @@ def timed_run(overrides: list[str]) -> tuple[dict, float]:
     return sim.summary(), time.process_time() - cpu
 
 
+def direct_loop_us_per_step(n_steps: int = 3000, repeats: int = 3) -> float:
+    """CPU us per step of the naive loop the issue describes, on the full FE model (no reduction):
+    one K and one C product and two sparse LU solves per step, nothing else (the cheapest such
+    loop, so the speed-up below is not flattered). Best of `repeats`."""
+    system = Simulation(load_scenario(None, ["track.reduction=none", "solver.dt_s=1e-5"])).system
+    dt = 1e-5
+    k, c = system.stiffness.tocsr(), system.damping.tocsr()
+    lu = spla.splu((system.mass + 0.5 * dt * c + 0.25 * dt * dt * k).tocsc())
+    u = np.zeros(k.shape[0])
+    f = np.asarray(system.gravity_n, dtype=float)
+    best = float("inf")
+    for _ in range(repeats):
+        cpu = time.process_time()
+        for _ in range(n_steps):
+            r = f - k @ u - c @ u
+            u = lu.solve(r) + lu.solve(f)
+        best = min(best, (time.process_time() - cpu) / n_steps * 1e6)
+    return best
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--long", type=float, default=0.0, help="also run this many simulated seconds (round wheel)")
     ap.add_argument("--duration", type=float, default=0.1)
     args = ap.parse_args()
     timed_run(["solver.dt_s=1e-5", "solver.duration_s=0.001"])  # compile / load the kernel cache
+    direct_us = direct_loop_us_per_step()
+    print(f"direct loop (2 sparse LU solves + K, C products per step, full FE): {direct_us:.1f} us/step here "
+          f"(issue's machine: {ISSUE_DIRECT_LOOP_US:.0f}); machine factor {direct_us / ISSUE_DIRECT_LOOP_US:.2f}",
+          flush=True)
     rows = {}
     for dt in ("1e-5", "1e-6"):
         summary, cpu = timed_run([f"solver.dt_s={dt}", f"solver.duration_s={args.duration}"])
         rows[dt] = summary
-        print(f"dt {dt}: {summary['steps']} steps, {cpu / summary['steps'] * 1e6:.1f} us/step, "
-              f"real-time factor {summary['sim_time_s'] / cpu:.3f} (CPU), "
+        us = cpu / summary['steps'] * 1e6
+        rtf = summary['sim_time_s'] / cpu
+        print(f"dt {dt}: {summary['steps']} steps, {us:.1f} us/step, "
+              f"real-time factor {rtf:.3f} here (CPU), {rtf * direct_us / ISSUE_DIRECT_LOOP_US:.3f} scaled to the "
+              f"issue's machine; speed-up over the direct loop {direct_us / us:.1f}x; "
               f"peak force {summary['peak_contact_force_n'] / 1e3:.1f} kN, "
               f"{summary['dofs']} DOFs", flush=True)
     ref = rows["1e-6"]["peak_contact_force_n"]
