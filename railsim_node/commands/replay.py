@@ -1,4 +1,4 @@
-"""`railsim replay FILE.mcap ...`: republish a recording onto ROS 2 (like `ros2 bag play`).
+"""`railsim replay FILE.mcap|BAG_DIR ...`: republish a recording onto ROS 2 (like `ros2 bag play`).
 
 Services (std_srvs/srv/Trigger) on the node `railsim_replay`: ~/pause, ~/resume, ~/toggle_paused,
 ~/play_next (one message while paused). Keys when stdin is a terminal: space pause/resume,
@@ -18,7 +18,7 @@ DEFAULT_CLOCK_HZ = 40.0
 
 def register(sub) -> None:
     p = sub.add_parser("replay", help="republish an MCAP recording (ours or `ros2 bag record`'s) onto ROS 2")
-    p.add_argument("files", type=Path, nargs="+", metavar="FILE", help="MCAP file(s); split parts are merged by time")
+    p.add_argument("files", type=Path, nargs="+", metavar="FILE", help="MCAP file(s) or rosbag2 bag directories (`ros2 bag record` output); several are merged by time")
     p.add_argument("--rate", type=float, default=1.0, help="playback speed factor (default 1)")
     p.add_argument("--loop", action="store_true", help="start again at the end")
     p.add_argument("--start-offset", type=float, default=0.0, metavar="S", help="skip the first S seconds of the recording")
@@ -131,6 +131,9 @@ def run(args) -> int:
         except KeyboardInterrupt:
             player.stop()
             stats = player.stats
+        else:
+            if not player.stopped:  # played to the end: let reliable subscribers get the tail
+                player.wait_for_acks()
         if not args.quiet:
             print(f"railsim replay: published {stats.published} messages in {stats.wall_s:.2f} s"
                   f" (latest {stats.max_late_s * 1e3:.1f} ms behind schedule)", file=sys.stderr)

@@ -2,9 +2,10 @@
 
 `serialize_message` (rmw_fastrtps `rmw_serialize`) returns a buffer of the *estimated* size with
 alignment padding left uninitialised; the bytes on the wire (what a subscriber and rosbag2 get)
-are exactly as long as the content with zero padding. `wire_bytes(type_name, data)` walks the
+are the content with zero padding, padded with zeros to a multiple of 4 bytes (RTPS payloads are
+4-byte aligned; measured with a raw subscription). `wire_bytes(type_name, data)` walks the
 CDR layout (XCDR1, little endian, alignment relative to the byte after the 4-byte encapsulation
-header) from the .msg definition, cuts the buffer to the content and zeroes the padding, so our
+header) from the .msg definition, cuts the buffer to the content (+ the 4-byte tail) and zeroes the padding, so our
 recordings are byte-identical to a live subscription and deterministic.
 
 Fixed-layout nested types without internal padding (Point, Vector3, Quaternion, Time, ...) are
@@ -215,9 +216,11 @@ def wire_bytes(type_name: str, data) -> bytes:
         raise CdrError(f"{type_name}: serialized data shorter than its layout") from None
     if end > len(data):
         raise CdrError(f"{type_name}: serialized data shorter than its layout ({len(data)} < {end} bytes)")
-    if not pads and end == len(data):
+    padded = (end + 3) & ~3  # the RTPS payload is padded to 4 bytes; subscribers receive the padding
+    if not pads and padded == len(data) and not any(memoryview(data)[end:padded]):
         return bytes(data)
-    out = bytearray(memoryview(data)[:end])
+    out = bytearray(padded)
+    out[:end] = memoryview(data)[:end]
     for s, e in pads:
         out[HEADER + s:HEADER + e] = bytes(e - s)
     return bytes(out)

@@ -13,17 +13,22 @@ Pure library: the node, executor and services live in `railsim_node.commands.rep
 from __future__ import annotations
 
 import heapq
+import itertools
 import threading
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
+import yaml
+
 from . import schemas
-from .qos import playback_qos
+from .qos import playback_qos, wait_for_acks
 from .reader import RawMessage, Recording, RecordingReadError
 
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
-BUSY_WAIT_S = 0.001
+BUSY_WAIT_S = 0.002
+ACK_TIMEOUT_S = 5.0  # a subscriber slower than this is not waited for
 
 
 @dataclass
@@ -155,6 +160,10 @@ class Player:
             self._cond.notify_all()
             return True
 
+    @property
+    def stopped(self) -> bool:
+        return self._stopped
+
     def stop(self) -> None:
         with self._cond:
             self._stopped = True
@@ -182,10 +191,14 @@ class Player:
         self._next_clock = time.perf_counter()
         try:
             while not self._stopped:
+                messages = iter(self._messages())
+                first = next(messages, None)  # open and decompress before the clock starts
+                if first is None:
+                    break
                 with self._cond:
                     self._anchor_wall = time.perf_counter()
                     self._anchor_log = self._now_log = self.start_ns
-                self._play_once()
+                self._play_once(itertools.chain([first], messages))
                 if not self.opts.loop or self._stopped:
                     break
                 self.stats.loops += 1
@@ -193,8 +206,12 @@ class Player:
             self.stats.wall_s = time.perf_counter() - started
         return self.stats
 
-    def _play_once(self) -> None:
-        for msg in self._messages():
+    def wait_for_acks(self, timeout_s: float = ACK_TIMEOUT_S) -> bool:
+        """Before the node goes away: wait until reliable subscribers have everything."""
+        return wait_for_acks(self.publishers.values(), timeout_s)
+
+    def _play_once(self, messages: Iterator[RawMessage]) -> None:
+        for msg in messages:
             if self.end_ns is not None and msg.log_time > self.end_ns:
                 break
             if not self._wait_for(msg.log_time):
@@ -251,4 +268,29 @@ class Player:
 
 
 def open_recordings(paths: Iterable) -> list[Recording]:
-    return [Recording(p) for p in paths]
+    """Files, or rosbag2 bag directories (what `ros2 bag record` writes: metadata.yaml and the
+    .mcap parts it lists), opened for playing together."""
+    files = []
+    for p in map(Path, paths):
+        files += bag_files(p) if p.is_dir() else [p]
+    return [Recording(f) for f in files]
+
+
+def bag_files(directory: Path) -> list[Path]:
+    """The storage files of a rosbag2 bag directory, in the order its metadata.yaml lists them
+    (without metadata.yaml: its .mcap files by name)."""
+    meta = directory / "metadata.yaml"
+    names = None
+    if meta.is_file():
+        try:
+            info = yaml.safe_load(meta.read_text()) or {}
+            names = info["rosbag2_bagfile_information"]["relative_file_paths"]
+        except (yaml.YAMLError, KeyError, TypeError):
+            raise RecordingReadError(f"{meta}: not a rosbag2 metadata file (no relative_file_paths)") from None
+        if info["rosbag2_bagfile_information"].get("storage_identifier", "mcap") != "mcap":
+            raise RecordingReadError(f"{directory}: storage {info['rosbag2_bagfile_information']['storage_identifier']!r}; "
+                                     f"only MCAP bags can be replayed")
+    files = [directory / n for n in names] if names is not None else sorted(directory.glob("*.mcap"))
+    if not files:
+        raise RecordingReadError(f"{directory}: a directory with no .mcap files")
+    return files

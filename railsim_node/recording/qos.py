@@ -106,3 +106,16 @@ def playback_qos(profiles: list[QoSProfile]) -> QoSProfile:
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
         deadline=base.deadline, lifespan=base.lifespan, liveliness=base.liveliness,
         liveliness_lease_duration=base.liveliness_lease_duration)
+
+
+def wait_for_acks(publishers, timeout_s: float) -> bool:
+    """Wait (at most timeout_s in all) until reliable subscribers have acknowledged everything
+    the publishers sent. A process that exits right after its last publish otherwise takes the
+    unacknowledged tail of a burst with it (DDS drops a destroyed writer's history)."""
+    import time
+    deadline = time.monotonic() + timeout_s
+    acked = True
+    for pub in publishers:
+        left = max(0.0, deadline - time.monotonic())
+        acked = pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and acked
+    return acked

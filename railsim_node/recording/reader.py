@@ -242,7 +242,7 @@ class Recording:
                 reader = SeekingReader(f)
                 for _schema, channel, msg in reader.iter_messages(
                         topics=list(wanted) if wanted is not None else None,
-                        start_time=start_ns, end_time=end_ns, log_time_order=True):
+                        starting_at=start_ns, ending_before=end_ns, log_time_order=True):
                     yield RawMessage(channel.topic, msg.log_time, msg.publish_time, msg.data, msg.sequence)
             return
         scan = _Scan(self.path)

@@ -281,14 +281,15 @@ class Recorder:
         return bag
 
     def serialize(self, topic: str, msg) -> bytes:
-        """The exact bytes a subscriber of `topic` receives for `msg` (see `cdr.py`); bytes pass
-        through unchanged. The node may publish these bytes and record the same ones."""
+        """The exact bytes a subscriber of `topic` receives for `msg` (see `cdr.py`). CDR bytes
+        (e.g. raw `serialize_message` output) are cut to their content with zeroed padding too.
+        The node may publish these bytes and record the same ones."""
+        type_name = self.topic_types.get(topic)
         if isinstance(msg, (bytes, bytearray, memoryview)):
-            return bytes(msg)
+            return cdr.wire_bytes(type_name, msg) if type_name else bytes(msg)
         fn = self._serializers.get(topic)
         if fn is None:
-            type_name = self.topic_types.get(topic) or schemas.ros_type_name(msg)
-            fn = self._serializers[topic] = cdr.serializer(type_name)
+            fn = self._serializers[topic] = cdr.serializer(type_name or schemas.ros_type_name(msg))
         return fn(msg)
 
     def write(self, topic: str, msg, t_ns: int) -> None:

@@ -16,7 +16,7 @@ physical parameters changed), ~/step (one chunk while paused).
 from __future__ import annotations
 
 import importlib
-import math
+import os
 import sys
 import time
 from collections import deque
@@ -35,6 +35,7 @@ from rclpy.serialization import serialize_message
 from rclpy._rclpy_pybind11 import RCLError
 from std_srvs.srv import Trigger
 
+from ..recording.qos import wait_for_acks
 from ..sim import ParameterError, Simulation, SimulationError
 from .messages import MessageBuilder, clock_message, scenario_yaml, stamp_ns
 from .params import (DEFAULT_RECORD_PATH, NODE_SETTINGS, REBUILD, SCENARIO_KEYS, STARTUP_ONLY,
@@ -47,6 +48,7 @@ BUDGET_BIAS = 1.1  # chunks sized a little over the period: no idle gap when run
 COST_EMA = 0.5
 MAX_CHUNKS_PER_TICK = 2.0  # a late tick may catch up one chunk, a stall is forgiven
 RATE_WINDOW_S = 2.0
+ACK_TIMEOUT_S = 5.0  # at exit, a subscriber slower than this is not waited for
 BEHIND_TICKS_TO_LOG = 3  # consecutive capped chunks before "cannot keep up" is logged (not the warm-up)
 
 
@@ -331,19 +333,24 @@ class RailsimNode(Node):
                 pubs[topic].publish(msg)
         else:
             for topic, msg, stamp in msgs:
-                data = rec.serialize(topic, msg)  # exact wire bytes, once: the same go out and into the file
-                pubs[topic].publish(data)
-                rec.write(topic, data, stamp)
+                self._send(topic, msg, stamp)
         if self._rerun is not None:
             self._rerun.write(block)
+
+    def _send(self, topic: str, msg, stamp: int) -> None:
+        """Publish one message and, when recording, record it: serialized once to the exact
+        wire bytes, so the file holds what subscribers receive."""
+        if self._recorder is None:
+            self._pubs[topic].publish(msg)
+            return
+        data = self._recorder.serialize(topic, msg)
+        self._pubs[topic].publish(data)
+        self._recorder.write(topic, data, stamp)
 
     def _publish_clock(self) -> None:
         t_ns = stamp_ns(self.sim.time_s)
         for topic in self._clock_topic:
-            msg = clock_message(t_ns)
-            self._pubs[topic].publish(msg)
-            if self._recorder is not None:
-                self._recorder.write(topic, msg, t_ns)
+            self._send(topic, clock_message(t_ns), t_ns)
 
     def run_factor(self) -> float:
         """Sim time per wall time since the node last started running (start, resume, reset)."""
@@ -392,9 +399,7 @@ class RailsimNode(Node):
         msg = DiagnosticArray(status=[st])
         msg.header.stamp = clock_message(t_ns).clock
         for topic in self._diag_topic:
-            self._pubs[topic].publish(msg)
-            if self._recorder is not None:
-                self._recorder.write(topic, msg, t_ns)
+            self._send(topic, msg, t_ns)
 
     def _finish(self) -> None:
         self.state = "done"
@@ -496,7 +501,19 @@ def _one_line(exc: BaseException) -> str:
     return text[0] if text else type(exc).__name__
 
 
-def main(args=None) -> int:
+def main(args=None, exit_fast: bool = True) -> int:
+    """The `railsim-node` console script. With exit_fast (the default) the process ends with
+    os._exit once the sinks are closed and ROS is shut down: the interpreter's own teardown takes
+    about a second here, which would break the "stop within 1 s" promise."""
+    code = _run(args)
+    if exit_fast:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+    return code
+
+
+def _run(args) -> int:
     rclpy.init(args=args)
     node = None
     code = 0
@@ -507,6 +524,8 @@ def main(args=None) -> int:
         while rclpy.ok() and not node.done:
             executor.spin_once(timeout_sec=0.1)
         code = node.exit_code
+        if rclpy.ok():  # ran to duration_s: reliable subscribers get the last chunk before we go
+            wait_for_acks(node.publishers, ACK_TIMEOUT_S)
     except (KeyboardInterrupt, ExternalShutdownException):
         code = node.exit_code if node is not None else 0
     except RCLError:

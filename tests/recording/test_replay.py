@@ -1,0 +1,195 @@
+"""`railsim replay`: content and order through DDS, timing by log_time, selection, control, other
+writers' files, and clear errors for bad files."""
+
+from __future__ import annotations
+
+import subprocess
+import threading
+import time
+
+import numpy as np
+import pytest
+from recording_helpers import RAILSIM, REPO, run_railsim, synthetic_file
+
+from railsim_node.recording import Recording
+from railsim_node.recording.player import Player, PlayOptions, open_recordings
+
+# Timing tolerance (stated): a message is published at its due wall time
+# anchor + (log_time - start) / rate (anchor fitted as the median offset) with a median error
+# below 0.5 ms, 90 % within 3 ms and none later than 25 ms (on a shared 2-core machine the process
+# is descheduled for a few ms now and then; it then catches up without dropping anything); the
+# median error of the spacing between consecutive messages is below 0.5 ms and the whole span is
+# right within 5 ms. Measured on an idle machine: median ~0.03 ms, 95 % < 0.2 ms.
+MEDIAN_S = 0.0005
+P90_S = 0.003
+LATE_MAX_S = 0.025
+SPACING_MEDIAN_S = 0.0005
+SPAN_S = 0.005
+
+
+def _play(ros, paths, **opts):
+    """Run a Player in this process; [(RawMessage, wall time)] in publish order."""
+    published = []
+    player = Player(open_recordings(paths), ros.node, PlayOptions(**opts),
+                    on_publish=lambda m, t: published.append((m, t)))
+    stats = player.run()
+    return published, stats, player
+
+
+@pytest.mark.parametrize("rate", [1.0, 10.0])
+def test_timing_follows_log_time(ros, tmp_path, rate):
+    path = synthetic_file(tmp_path / "t.mcap", n=100, spacing_ns=10_000_000)  # 1 s, 110 messages
+    published, stats, _ = _play(ros, [path], rate=rate)
+    assert len(published) == 110
+    log = np.array([m.log_time for m, _ in published]) / 1e9
+    wall = np.array([t for _, t in published])
+    offset = np.median(wall - log / rate)  # the schedule's anchor, fitted
+    err = wall - (offset + log / rate)
+    abs_err = np.abs(err)
+    assert np.median(abs_err) < MEDIAN_S and np.percentile(abs_err, 90) < P90_S, np.percentile(abs_err, [50, 90])
+    assert abs_err.max() < LATE_MAX_S, (err.min(), err.max())
+    spacing_err = np.abs(np.diff(wall) - np.diff(log) / rate)
+    assert np.median(spacing_err) < SPACING_MEDIAN_S
+    assert abs((wall[-1] - wall[0]) - (log[-1] - log[0]) / rate) < SPAN_S
+
+
+def test_selection_offset_duration_loop(ros, tmp_path):
+    path = synthetic_file(tmp_path / "s.mcap", n=100, spacing_ns=1_000_000)  # 0.1 s
+    pub, _, _ = _play(ros, [path], rate=50.0, topics=["/f"])
+    assert {m.topic for m, _ in pub} == {"/f"} and len(pub) == 100
+    pub, _, _ = _play(ros, [path], rate=50.0, exclude_topics=["/f"])
+    assert {m.topic for m, _ in pub} == {"/clock"} and len(pub) == 10
+    pub, _, _ = _play(ros, [path], rate=50.0, topics=["/f"], start_offset_s=0.05, playback_duration_s=0.02)
+    assert [m.log_time for m, _ in pub] == list(range(50_000_000, 70_000_001, 1_000_000))
+    # loop: stop it from another thread after a few rounds
+    done = []
+    player = Player([Recording(path)], ros.node, PlayOptions(rate=100.0, topics=["/f"], loop=True),
+                    on_publish=lambda m, t: done.append(m.log_time))
+    th = threading.Thread(target=player.run)
+    th.start()
+    while len(done) < 350:
+        time.sleep(0.01)
+    player.stop()
+    th.join(5)
+    assert done[:100] == done[100:200] == done[200:300] == sorted(done[:100])
+
+
+def test_pause_step_resume(ros, tmp_path):
+    path = synthetic_file(tmp_path / "p.mcap", n=20, spacing_ns=1_000_000)
+    got = []
+    player = Player([Recording(path)], ros.node, PlayOptions(start_paused=True, topics=["/f"]),
+                    on_publish=lambda m, t: got.append(m.log_time))
+    th = threading.Thread(target=player.run)
+    th.start()
+    time.sleep(0.2)
+    assert got == []
+    assert player.step() and player.step()
+    time.sleep(0.2)
+    assert got == [0, 1_000_000]
+    assert player.resume()
+    th.join(5)
+    assert got == [i * 1_000_000 for i in range(20)]
+
+
+def _replay_proc(env, *args):
+    return subprocess.Popen([RAILSIM, "replay", *map(str, args)], cwd=REPO, env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def test_replay_publishes_the_file_bytes_in_order(ros, ros_env, offline_file):
+    """What replay publishes (received raw through DDS) == what the file holds, per topic and in order."""
+    rec = Recording(offline_file)
+    types = {t: i.type_name for t, i in rec.topics.items() if t != "/clock"}
+    got = ros.subscribe_raw(types, {t: i.qos_profiles[0] for t, i in rec.topics.items()})
+    proc = _replay_proc(ros_env[1], offline_file, "--rate", "0.2", "--delay", "3", "--exclude-topics", "/clock", "--quiet")
+    expected = {t: [] for t in types}
+    for m in rec.messages():
+        if m.topic in expected:
+            expected[m.topic].append(m.data)
+    total = sum(map(len, expected.values()))
+    assert ros.spin_until(lambda: sum(map(len, got.values())) >= total and proc.poll() is not None, 60), \
+        (sum(map(len, got.values())), total, proc.poll())
+    assert proc.returncode == 0, proc.stderr.read()
+    for topic in types:
+        received = [b for b, _ in got[topic]]
+        assert len(received) == len(expected[topic]), topic
+        for i, (a, b) in enumerate(zip(received, expected[topic])):
+            assert a == b, (topic, i, len(a), len(b), [k for k in range(min(len(a), len(b))) if a[k] != b[k]][:10])
+
+
+def test_replay_clock_and_services(ros, ros_env, tmp_path):
+    from rosgraph_msgs.msg import Clock
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_srvs.srv import Trigger
+    path = synthetic_file(tmp_path / "c.mcap", n=200, spacing_ns=1_000_000)  # 0.2 s
+    clocks, forces = [], []
+    ros.node.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec),
+                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
+    got = ros.subscribe_raw({"/f": "geometry_msgs/msg/WrenchStamped"})
+    proc = _replay_proc(ros_env[1], path, "--clock", "100", "--start-paused", "--quiet")
+    try:
+        client = {n: ros.node.create_client(Trigger, f"/railsim_replay/{n}") for n in ("play_next", "resume")}
+        assert client["play_next"].wait_for_service(timeout_sec=20)
+
+        def call(name):
+            fut = client[name].call_async(Trigger.Request())
+            assert ros.spin_until(fut.done, 10)
+            return fut.result()
+        assert ros.spin_until(lambda: len(clocks) >= 5, 20)  # /clock published while paused
+        assert set(clocks) == {0}
+        assert ros.spin_until(lambda: ros.node.count_subscribers("/f") >= 0 and ros.node.count_publishers("/f") > 0, 10)
+        time.sleep(1.0)  # discovery of the /f subscription on the replay side
+        assert call("play_next").success
+        assert ros.spin_until(lambda: len(got["/f"]) == 1, 10)
+        assert call("resume").success
+        assert ros.spin_until(lambda: proc.poll() is not None, 30)
+        ros.spin_until(lambda: len(got["/f"]) == 200, 5)
+        assert len(got["/f"]) == 200 and proc.returncode == 0
+        assert max(clocks) > 100_000_000 and clocks == sorted(clocks)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+
+
+def test_replays_a_file_written_by_rosbag2_tools(ros, tmp_path):
+    """A file from another rosbag2 writer (rosbags' Writer, MCAP storage, version 9) plays back."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    String = store.types["std_msgs/msg/String"]
+    Imu = store.types["sensor_msgs/msg/Imu"]
+    bag = tmp_path / "bag"
+    datas = []
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        cs = w.add_connection("/chatter", String.__msgtype__, typestore=store)
+        ci = w.add_connection("/imu", Imu.__msgtype__, typestore=store)
+        for i in range(10):
+            d = store.serialize_cdr(String(data=f"hello {i}"), String.__msgtype__)
+            w.write(cs, i * 1_000_000, d)
+            datas.append(("/chatter", i * 1_000_000, bytes(d)))
+    for source in (bag, next(bag.glob("*.mcap"))):  # the bag directory (metadata.yaml) or its file
+        pub, _, player = _play(ros, [source], rate=10.0)
+        assert [(m.topic, m.log_time, m.data) for m, _ in pub] == datas
+        assert player.topics["/imu"].type_name == "sensor_msgs/msg/Imu"  # declared, if never written
+
+
+def test_bad_files_get_a_one_line_error(tmp_path, offline_file, ros_env):
+    not_mcap = tmp_path / "notes.mcap"
+    not_mcap.write_text("hello\n")
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(offline_file.read_bytes()[:3000])
+    # unknown schema: a type no installed package defines
+    from railsim_node.recording.writer import BagWriter
+    unknown = tmp_path / "unknown.mcap"
+    with BagWriter(unknown) as w:
+        w.add_topic("/x", "acme_msgs/msg/Widget", definition="int32 a\n", type_hash="")
+        w.write("/x", b"\x00\x01\x00\x00\x01\x00\x00\x00", 0)
+    empty_dir = tmp_path / "empty_bag"
+    empty_dir.mkdir()
+    for path, needle in ((not_mcap, "not an MCAP file"), (cut, "truncated"), (unknown, "acme_msgs/msg/Widget"),
+                         (tmp_path / "missing.mcap", "no such file"), (empty_dir, "no .mcap files")):
+        p = run_railsim("replay", path, env=ros_env[1], check=False, timeout=60)
+        assert p.returncode == 2, (path, p.stderr)
+        lines = p.stderr.strip().splitlines()
+        assert len(lines) == 1 and needle in lines[0] and lines[0].startswith("railsim replay: error:"), p.stderr
