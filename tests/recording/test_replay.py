@@ -193,3 +193,54 @@ def test_bad_files_get_a_one_line_error(tmp_path, offline_file, ros_env):
         assert p.returncode == 2, (path, p.stderr)
         lines = p.stderr.strip().splitlines()
         assert len(lines) == 1 and needle in lines[0] and lines[0].startswith("railsim replay: error:"), p.stderr
+
+
+def test_keys_in_a_terminal(ros_env, tmp_path):
+    """Space pauses and resumes, q quits (stdin a terminal: a pty)."""
+    import os
+    import pty
+    path = synthetic_file(tmp_path / "k.mcap", n=300, spacing_ns=10_000_000)  # 3 s
+    master, slave = pty.openpty()
+    proc = subprocess.Popen([RAILSIM, "replay", str(path)], cwd=REPO, env=ros_env[1], stdin=slave,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    os.close(slave)
+    try:
+        assert "railsim replay:" in proc.stderr.readline()  # the start line: playing
+        time.sleep(0.5)
+        os.write(master, b" ")
+        assert proc.stderr.readline().strip() == "paused"
+        os.write(master, b" ")
+        assert proc.stderr.readline().strip() == "playing"
+        os.write(master, b"q")
+        assert proc.wait(10) == 0
+        published = int(proc.stderr.read().split("published ")[1].split()[0])
+        assert 0 < published < 330  # quit before the end
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait()
+        os.close(master)
+
+
+def test_split_by_size_and_replay_of_the_parts(ros, tmp_path):
+    limit = 20_000
+    synthetic_file(tmp_path / "big.mcap", n=3000, spacing_ns=10_000_000, split_size_bytes=limit)
+    parts = sorted(tmp_path.glob("big_*.mcap"), key=lambda p: int(p.stem.split("_")[1]))
+    assert len(parts) >= 3, parts
+    times = []
+    for p in parts:
+        r = Recording(p)
+        assert r.complete and r.scenario_yaml == "name: synthetic\n"
+        assert p.stat().st_size < 2 * limit, (p, p.stat().st_size)  # the limit, give or take a chunk
+        times += [m.log_time for m in r.messages()]
+    assert len(times) == 3300 and times == sorted(times)
+    pub, _, _ = _play(ros, parts, rate=1000.0)  # parts given together play as one, in time order
+    assert [m.log_time for m, _ in pub] == times
+
+
+def test_from_recording_reproduces_the_run(tmp_path, offline_file):
+    again = tmp_path / "again.mcap"
+    run_railsim("simulate", "--from-recording", offline_file, "--mcap", again)
+    a, b = Recording(offline_file), Recording(again)
+    assert a.scenario_yaml == b.scenario_yaml
+    assert [(m.topic, m.log_time, m.data) for m in a.messages()] == [(m.topic, m.log_time, m.data) for m in b.messages()]

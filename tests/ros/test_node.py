@@ -91,10 +91,34 @@ def test_real_time_factor_is_followed(probe, start_node):
     assert "cannot keep up" not in node.log()
 
 
-def test_behind_runs_at_best_rate_and_says_so_once(probe, start_node):
-    node = start_node(real_time_factor=1000.0, duration_s=0.15)  # about 1 s of wall time
+def test_behind_runs_at_best_rate_and_says_so_once(probe, start_node, builder):
+    """Far behind the target factor: still every sample once, in order; one warning."""
+    from geometry_msgs.msg import WrenchStamped
+    forces = probe.subscribe(SAMPLE_TOPIC, WrenchStamped, builder.qos()[SAMPLE_TOPIC])
+    duration = 0.15  # about 1 s of wall time
+    node = start_node(real_time_factor=1000.0, duration_s=duration, start_paused=True)
+    assert probe.wait_for_publishers([SAMPLE_TOPIC]), node.log()
+    probe.spin_for(0.5)
+    assert probe.trigger("resume").success
     assert node.wait(60) == 0, node.log()
+    probe.spin_for(0.5)
     assert node.log().count("cannot keep up") == 1, node.log()
+    n = int(round(duration * FAST["output_rate_hz"]))
+    assert [_stamp(m) for m in forces] == [k * NS // int(FAST["output_rate_hz"]) for k in range(1, n + 1)]
+
+
+def test_stays_up_after_duration_when_asked(probe, start_node):
+    from diagnostic_msgs.msg import DiagnosticArray
+    seen = []
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: seen.append(_diag(m)), 50)
+    node = start_node(duration_s=0.002, exit_on_done=False)
+    assert probe.spin_until(lambda: seen and seen[-1]["state"] == "done", 30), node.log()
+    probe.spin_for(1.0)
+    assert node.proc.poll() is None  # still up
+    r = probe.trigger("resume")
+    assert not r.success and "done" in r.message, r.message  # reset or a larger duration_s goes on
+    node.signal(signal.SIGINT)
+    assert node.wait(10) == 0, node.log()
 
 
 def test_services_pause_step_resume_reset(probe, start_node, builder):
