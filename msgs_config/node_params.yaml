@@ -23,6 +23,7 @@ railsim_node:
     start_paused: false               # true: wait for ~/resume or ~/step
     exit_on_done: true
     topic_map: ""                     # "" = msgs_config/topics.yaml
+    instruments_file: ""              # wayside instruments, e.g. msgs_config/instruments.yaml; "" = none
     # recording (railsim_node.recording, issue 4)
     record_path: "recordings/{scenario}-{utc}.mcap"   # "" = off
     record_topics: ""                 # comma-separated; "" = all

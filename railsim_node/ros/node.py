@@ -36,8 +36,9 @@ from rclpy._rclpy_pybind11 import RCLError
 from std_srvs.srv import Trigger
 
 from ..recording.qos import wait_for_acks
-from ..sim import ParameterError, Simulation, SimulationError
-from .messages import MessageBuilder, clock_message, scenario_yaml, stamp_ns
+from ..sim import ParameterError, SimulationError
+from .instrument_messages import build_simulation
+from .messages import clock_message, scenario_yaml, stamp_ns
 from .params import (DEFAULT_RECORD_PATH, NODE_SETTINGS, REBUILD, SCENARIO_KEYS, STARTUP_ONLY,
                      build_scenario, scenario_defaults)
 from .topics import load_topic_map
@@ -91,6 +92,7 @@ class RailsimNode(Node):
         self._behind_logged = False
         self._behind_ticks = 0
         self._run_t0, self._run_sim0 = None, 0.0  # start of the current run (wall, sim), for the overall factor
+        self._run_cpu0 = 0.0  # process CPU time (all threads) then: the factor per CPU second is robust to load
         self._anchor_wall = None  # set on the first tick
         self._anchor_steps = 0
         self._rates = deque()  # (wall, sim time) for the achieved factor
@@ -178,13 +180,15 @@ class RailsimNode(Node):
     def _build(self, scenario) -> None:
         """Build the Simulation (1-3 s) and warm the kernel and the builder up, outside callbacks
         that must be fast (also: at reset after a physical parameter changed)."""
-        self.sim = Simulation(scenario)
-        self.builder = MessageBuilder(self.sim, self.topic_map)
+        # Wayside instruments (issue 5, ros/instrument_messages.py): with instruments_file '' this
+        # is Simulation(scenario) + MessageBuilder; with a file the builder adds their topics.
+        self.sim, self.builder = build_simulation(scenario, self.topic_map, self._p("instruments_file"))
         self.builder.messages(self.sim.step(WARMUP_STEPS // 10))  # loads the compiled kernel
         started = time.perf_counter()
         block = self.sim.step(WARMUP_STEPS)
         for _, msg, _ in self.builder.messages(block):
-            serialize_message(msg)  # about what publishing costs
+            if not isinstance(msg, bytes):  # instrument messages come serialized already
+                serialize_message(msg)  # about what publishing costs
         self._cost_per_step = (time.perf_counter() - started) / WARMUP_STEPS
         self.sim.reset()
         self.builder.reset()
@@ -264,7 +268,7 @@ class RailsimNode(Node):
         if self._anchor_wall is None:
             self._reanchor(now)
         if self._run_t0 is None:
-            self._run_t0, self._run_sim0 = now, self.sim.time_s
+            self._run_t0, self._run_sim0, self._run_cpu0 = now, self.sim.time_s, time.process_time()
         rtf = float(self._p("real_time_factor"))
         period = float(self._p("chunk_period_s"))
         budget = max(1, int(BUDGET_BIAS * period / self._cost_per_step))  # what fits in one period
@@ -359,6 +363,11 @@ class RailsimNode(Node):
         wall = time.monotonic() - self._run_t0
         return (self.sim.time_s - self._run_sim0) / wall if wall > 0 else 0.0
 
+    def run_cpu_factor(self) -> float:
+        """Sim time per CPU second of this process (all threads) since the node last started running."""
+        cpu = time.process_time() - self._run_cpu0
+        return (self.sim.time_s - self._run_sim0) / cpu if self._run_t0 is not None and cpu > 0 else 0.0
+
     def achieved_factor(self) -> float:
         if len(self._rates) < 2:
             return 0.0
@@ -408,6 +417,7 @@ class RailsimNode(Node):
         self.get_logger().info(
             f"done: {self.sim.time_s:.6f} s simulated; peak contact force {s['peak_contact_force_n'] / 1e3:.2f} kN "
             f"at {s['peak_contact_force_time_s']:.5f} s; real-time factor {self.run_factor():.6g} over the run "
+            f"({self.run_cpu_factor():.6g} per CPU second) "
             f"({self.achieved_factor():.4g} over the last {RATE_WINDOW_S:g} s; core alone {s['real_time_factor']:.6g})")
         if self._p("exit_on_done"):
             self.done = True

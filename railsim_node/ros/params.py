@@ -37,7 +37,7 @@ SCENARIO_KEYS: dict[str, tuple[str, str, tuple[float, float] | None, str]] = {
 # Parameters that only take effect when the Simulation is rebuilt (at the next reset).
 REBUILD = set(SCENARIO_KEYS) - {"duration_s"}
 
-STARTUP_ONLY = {"scenario_file", "scenario_set", "topic_map", "record_path", "record_topics",
+STARTUP_ONLY = {"scenario_file", "scenario_set", "topic_map", "instruments_file", "record_path", "record_topics",
                 "record_compression", "record_split_size_mb", "record_split_duration_s",
                 "record_flush_interval_s", "rerun", "rerun_path", "rerun_url", "rerun_bind"}
 
@@ -63,6 +63,8 @@ NODE_SETTINGS = [
     NodeSetting("start_paused", False, "start paused (~/resume or ~/step to go), e.g. until subscribers are up"),
     NodeSetting("exit_on_done", True, "exit (code 0) when duration_s is reached; false: stay up, paused"),
     NodeSetting("topic_map", "", "topic map YAML; '' = msgs_config/topics.yaml (start-up only)"),
+    NodeSetting("instruments_file", "", "wayside instruments YAML (e.g. msgs_config/instruments.yaml): their "
+                                        "topics under /railsim/instruments; '' = none (start-up only)"),
     NodeSetting("record_path", DEFAULT_RECORD_PATH,
                 "MCAP recording of every published topic; {scenario} and {utc} are filled in; "
                 "'' = no recording (start-up only)"),
