@@ -1,4 +1,5 @@
-"""The instruments on the track: what a wheel impact load detector sees of one and two wheels."""
+"""The instruments on the track: what a wheel impact load detector sees of one wheel, two wheels
+and a whole wagon."""
 
 import numpy as np
 import pytest
@@ -87,3 +88,22 @@ def test_two_wheels(single, spacing_m, interact):
     wheels = iset.summary()["wheels"]
     assert all(w["complete"] for w in wheels)
     assert [w["peak_load_n"] for w in wheels] == pytest.approx(list(sim.static_wheel_load_n), rel=0.04)
+
+
+def test_whole_wagon_passes_with_its_own_loads():
+    """A four-axle wagon (200 km/h, round wheels, wheel 1 carrying 40 kN more) passes a one-crib
+    site: every wheel is measured once, at its own static load."""
+    speed = 200 / 3.6
+    sim, iset, _ = run_instrumented(
+        ROUND, "train.layout=wagon", "vehicle.speed_kmh=200", "vehicle.start_position_m=2.0",
+        "train.wheels=[{index: 1, extra_load_n: 40000}]", duration_s=(0.75 + 10.5) / speed,
+        instrument_set=["instruments=[{name: crib_4, kind: shear_bridge, crib: 4}]"])
+    wheels = iset.summary()["wheels"]
+    assert [w["complete"] and w["bridges_measured"] for w in wheels] == [1, 1, 1, 1]
+    static = sim.static_wheel_load_n
+    assert static[1] == pytest.approx(static[0] + 40e3)
+    assert [w["mean_load_n"] for w in wheels] == pytest.approx(list(static), rel=0.02)
+    assert [w["peak_load_n"] for w in wheels] == pytest.approx(list(static), rel=0.03)
+    # passing times follow the wheel offsets (0, -1.85, -8.65, -10.5 m)
+    t_mid = [(MID_CRIB_4_M - 2.0 - off) / speed for off in sim.wheel_offset_m]
+    assert all(abs(w["peak_time_s"] - t) < 0.45 * 0.4435 / speed for w, t in zip(wheels, t_mid))

@@ -9,7 +9,7 @@ PARAMS = {"dt_s": 1e-5, "duration_s": 0.02, "output_rate_hz": 2000.0, "field_rat
           "instruments_file": str(REPO / "msgs_config" / "instruments.yaml")}
 
 
-def test_node_publishes_the_instruments(ros_env, node_processes):
+def test_node_publishes_and_records_the_instruments(ros_env, node_processes, tmp_path):
     from geometry_msgs.msg import WrenchStamped
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
     from sensor_msgs.msg import Imu
@@ -24,7 +24,8 @@ def test_node_publishes_the_instruments(ros_env, node_processes):
         loads = probe.subscribe(f"{PREFIX}/crib_4/load", WrenchStamped, data_qos)
         imus = probe.subscribe(f"{PREFIX}/sleeper_4_acc/imu", Imu, data_qos)
         config = probe.subscribe(f"{PREFIX}/config", String, latched)
-        node = node_processes(PARAMS)
+        record = tmp_path / "node.mcap"
+        node = node_processes(dict(PARAMS, record_path=str(record)))
         assert probe.wait_for_publishers([f"{PREFIX}/crib_4/load", f"{PREFIX}/config"], 60.0), node.log()
         assert probe.call(Trigger, "/railsim_node/resume", timeout=30.0).success
         assert probe.spin_until(lambda: len(loads) >= 1000 and len(imus) >= 1000 and config, 60.0), \
@@ -37,3 +38,10 @@ def test_node_publishes_the_instruments(ros_env, node_processes):
     items = {i["name"]: i for i in yaml.safe_load(config[0].data)["instruments"]}
     assert items["crib_4"]["channels"][0] == {"name": "load", "unit": "N"}
     assert items["sleeper_4_acc"]["channels"][0]["unit"] == "m/s^2"
+    # the node's recording holds what it published
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+    with record.open("rb") as f:
+        recorded = [deserialize_message(m.data, WrenchStamped)
+                    for _, _, m in make_reader(f).iter_messages(topics=[f"{PREFIX}/crib_4/load"])]
+    assert [(r.header.stamp, r.wrench.force.z) for r in recorded] == [(m.header.stamp, m.wrench.force.z) for m in loads]

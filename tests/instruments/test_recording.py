@@ -11,6 +11,7 @@ from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
 from railsim_node.cli import main
+from railsim_node.instruments.config import DEFAULT_INSTRUMENTS_FILE
 
 T_HIT = 0.01
 DURATION_S = 0.037  # the wheel passes the last gauge of the site (crib 5) at 0.0355 s
@@ -72,3 +73,10 @@ def test_noise_only_where_asked(recorded):
     # 50 N white noise on pad 4 shows in the second differences (std sqrt(6) x 50 N); pad 5 is smooth.
     assert 40.0 < np.std(np.diff(pad4[50:250], 2)) / np.sqrt(6) < 60.0
     assert np.std(np.diff(pad5[50:250], 2)) < 5.0
+
+
+def test_bad_instrument_values_are_one_line(capsys):
+    assert main(["simulate", "--set", "solver.dt_s=3e-5", "--set", "solver.duration_s=0.001",
+                 "--instruments", str(DEFAULT_INSTRUMENTS_FILE)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.count("\n") == 0 and "instruments.crib_1.rate_hz: 50000 Hz does not divide the probe rate" in err
