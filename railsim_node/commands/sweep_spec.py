@@ -25,8 +25,7 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-import yaml
-
+from ..instruments.config import DEFAULT_INSTRUMENTS_FILE, load_instruments, read_yaml_mapping
 from ..sim import ParameterError, load_scenario
 
 TOP_KEYS = {"name", "scenario", "set", "instruments", "instrument_set", "record", "grid", "cases"}
@@ -120,14 +119,7 @@ def _case_id(index: int, payload: dict) -> str:
 def load_sweep(path: Path, out_dir: Path | None = None) -> Sweep:
     """Read, expand and check a sweep file (every case's scenario is built and checked here, so
     a bad value stops the sweep before anything runs)."""
-    try:
-        data = yaml.safe_load(Path(path).read_text())
-    except OSError as exc:
-        raise ParameterError(f"--sweep {path}: {exc.strerror or exc}") from None
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"--sweep {path}: not valid YAML ({exc})") from None
-    if not isinstance(data, dict):
-        raise ParameterError(f"--sweep {path}: expected a mapping at the top")
+    data = read_yaml_mapping(path, "--sweep")
     unknown = set(data) - TOP_KEYS
     if unknown:
         raise ParameterError(f"sweep {sorted(unknown)[0]}: unknown key (known: {', '.join(sorted(TOP_KEYS))})")
@@ -140,13 +132,11 @@ def load_sweep(path: Path, out_dir: Path | None = None) -> Sweep:
     scenario = _resolve("scenario", data.get("scenario"), base)
     inst = data.get("instruments")
     if inst == DEFAULT_INSTRUMENTS:
-        from ..instruments.config import DEFAULT_INSTRUMENTS_FILE
         inst = str(DEFAULT_INSTRUMENTS_FILE)
     else:
         inst = _resolve("instruments", inst, base)
     inst_set = _string_list("instrument_set", data.get("instrument_set"))
     if inst is not None:
-        from ..instruments import load_instruments
         load_instruments(inst, inst_set)  # checked once, here
     base_set = _string_list("set", data.get("set"))
     record = data.get("record", True)

@@ -97,15 +97,16 @@ class InstrumentConfig:
         return d
 
 
-def _read(path: Path) -> dict:
+def read_yaml_mapping(path: Path, what: str) -> dict:
+    """A YAML file holding a mapping (instruments, sweeps); errors name `what` and the file."""
     try:
-        data = yaml.safe_load(path.read_text())
+        data = yaml.safe_load(Path(path).read_text())
     except OSError as exc:
-        raise ParameterError(f"instruments file {path}: {exc.strerror or exc}") from None
+        raise ParameterError(f"{what} {path}: {exc.strerror or exc}") from None
     except yaml.YAMLError as exc:
-        raise ParameterError(f"instruments file {path}: not valid YAML ({exc})") from None
+        raise ParameterError(f"{what} {path}: not valid YAML ({exc})") from None
     if not isinstance(data, dict):
-        raise ParameterError(f"instruments file {path}: expected a mapping at the top")
+        raise ParameterError(f"{what} {path}: expected a mapping at the top")
     return data
 
 
@@ -253,4 +254,4 @@ def config_from_data(data: dict, source: str = "") -> InstrumentConfig:
 def load_instruments(path: str | Path | None = None, overrides: Iterable[str] = ()) -> InstrumentConfig:
     """Load an instruments file (msgs_config/instruments.yaml by default) with KEY=VALUE overrides."""
     p = Path(path) if path else DEFAULT_INSTRUMENTS_FILE
-    return config_from_data(apply_instrument_overrides(_read(p), overrides), source=str(p))
+    return config_from_data(apply_instrument_overrides(read_yaml_mapping(p, "instruments file"), overrides), source=str(p))
