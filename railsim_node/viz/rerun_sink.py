@@ -14,7 +14,8 @@ Modes (`for_mode`; combine with "," or "+", e.g. "spawn,save"):
   connect  stream to a running viewer or server at `url` (gRPC, default rerun+http://127.0.0.1:9876/proxy)
   serve    host a gRPC server on `bind` (default 127.0.0.1, never all interfaces unless asked) and
            `port`; viewers connect with `rerun <sink.server_uri>`
-All of them can be combined (rerun tees one recording into several sinks).
+They combine (rerun tees one recording into several sinks), except spawn with serve: the spawned
+viewer is already the gRPC server on `bind`:`port`.
 
 Sim time must not go back within one sink: after `sim.reset()` close the sink and open a new one
 (a fresh default path and, for live modes, a fresh recording that the viewer shows beside the old).
@@ -99,10 +100,14 @@ class RerunSink:
     def for_mode(cls, mode, sim, path: str | Path | None = None, url: str | None = None, *,
                  port: int = 9876, bind: str = "127.0.0.1", recordings_dir: str | Path = "recordings",
                  settings: SceneSettings | None = None, min_batch_frames: int = 20) -> "RerunSink | None":
-        """The node's `rerun` parameter: see the module docstring. Returns None for "off"."""
+        """The node's `rerun` parameter: see the module docstring. Returns None for "off". A bad
+        mode, an address a server cannot listen on, or a viewer that will not start: ValueError."""
         modes = parse_modes(mode)
         if not modes:
             return None
+        if {"spawn", "serve"} <= modes:
+            raise ValueError(f"rerun: {mode!r}: the spawned viewer already serves gRPC on {bind}:{port} "
+                             f"(other viewers connect there); use spawn or serve, not both")
         save = None
         if "save" in modes:
             save = Path(path) if path else _fresh_path(Path(recordings_dir), sim.scenario.name)
@@ -110,7 +115,10 @@ class RerunSink:
                           connect_url=(url or DEFAULT_URL) if "connect" in modes else None,
                           spawn="spawn" in modes, spawn_port=port, spawn_bind=bind,
                           serve_bind=bind if "serve" in modes else None, serve_port=port)
-        return cls(None, sim, outputs=outputs, settings=settings, min_batch_frames=min_batch_frames)
+        try:
+            return cls(None, sim, outputs=outputs, settings=settings, min_batch_frames=min_batch_frames)
+        except RuntimeError as exc:  # the viewer would not start (no display, no rerun binary)
+            raise ValueError(f"rerun: {mode}: {exc}") from exc
 
     @property
     def path(self) -> Path | None:

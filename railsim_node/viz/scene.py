@@ -135,7 +135,8 @@ class SceneGeometry:
     node_spacing_m: float
     sleeper_spacing_m: float
     wheel_radius_m: tuple[float, ...]  # nominal radius per wheel
-    wheel_radius_at: tuple[Callable[[np.ndarray], np.ndarray], ...]  # R(phi) per wheel
+    # R(phi) per wheel: the table the contact kernel interpolates (what touches in the model; cheap)
+    wheel_radius_at: tuple[Callable[[np.ndarray], np.ndarray], ...]
     flat_angles_rad: tuple[tuple[float, ...], ...]  # body angle of each flat's centre, per wheel
     observed_sleepers: tuple[int, ...]
     focus_x_m: float = 0.0  # where the 3D view looks first: the first flat contact
@@ -157,7 +158,7 @@ class SceneGeometry:
             node_spacing_m=float(sim.system.element_m),
             sleeper_spacing_m=float(sim.system.bay_m),
             wheel_radius_m=tuple(float(w.radius_m) for w in sim.wheels),
-            wheel_radius_at=tuple(p.radius_at for p in sim.profiles),
+            wheel_radius_at=tuple(p.table_radius_at for p in sim.profiles),
             flat_angles_rad=tuple(tuple(math.radians(f.angle_deg) for f in w.flats) for w in sim.wheels),
             observed_sleepers=tuple(int(n) for n in sim.observed_sleepers),
             focus_x_m=_first_contact_x(sc),
@@ -187,7 +188,7 @@ class SceneGeometry:
             node_spacing_m=spacing / sc.track.elements_per_bay,
             sleeper_spacing_m=spacing,
             wheel_radius_m=tuple(float(w.radius_m) for w in wheels),
-            wheel_radius_at=tuple(WheelProfile.from_params(w).radius_at for w in wheels),
+            wheel_radius_at=tuple(WheelProfile.from_params(w).table_radius_at for w in wheels),
             flat_angles_rad=tuple(tuple(math.radians(f.angle_deg) for f in w.flats) for w in wheels),
             observed_sleepers=tuple(int(n) for n in observed_sleepers),
             focus_x_m=_first_contact_x(sc),
@@ -273,13 +274,16 @@ class Scene:
     # --- outputs ------------------------------------------------------------------------------
 
     def _attach(self, out: Outputs) -> None:
+        # What can fail comes first, so a failure leaves nothing behind (no empty .rrd, no server).
         sinks = []
-        if out.save_path is not None:
-            Path(out.save_path).parent.mkdir(parents=True, exist_ok=True)
-            sinks.append(rr.FileSink(str(out.save_path)))
+        if out.serve_bind:
+            check_bindable(out.serve_bind, out.serve_port)  # rerun would only log it and fail later
         if out.spawn:
             self._viewer = spawn_viewer(out.spawn_port, out.spawn_bind)
             sinks.append(rr.GrpcSink(f"rerun+http://127.0.0.1:{out.spawn_port}/proxy"))
+        if out.save_path is not None:
+            Path(out.save_path).parent.mkdir(parents=True, exist_ok=True)
+            sinks.append(rr.FileSink(str(out.save_path)))
         if out.connect_url:
             sinks.append(rr.GrpcSink(out.connect_url))
         if out.serve_bind:
@@ -514,6 +518,18 @@ def free_port(bind: str = "127.0.0.1") -> int:
         return int(s.getsockname()[1])
 
 
+def check_bindable(host: str, port: int) -> None:
+    """ValueError naming the address if a server could not listen there (in use, not ours)."""
+    import socket
+
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    with socket.socket(family) as s:
+        try:
+            s.bind((host, port))
+        except OSError as exc:
+            raise ValueError(f"rerun_bind: cannot listen on {host}:{port} ({exc.strerror or exc})") from None
+
+
 def _listening(host: str, port: int) -> bool:
     import socket
 
@@ -548,6 +564,10 @@ class Viewer:
         exe = _rerun_executable()
         if exe is None:
             raise RuntimeError("the rerun viewer executable is not installed (pip install rerun-sdk==0.41.*)")
+        if not headless and not any(os.environ.get(v) for v in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET")):
+            # The viewer would open its gRPC port first and only then fail to open a window.
+            raise RuntimeError("a viewer window needs a display (DISPLAY / WAYLAND_DISPLAY); "
+                               "without one use save, serve or connect")
         self.port = port or free_port(bind)
         self.bind = bind
         args = [exe, "--port", str(self.port), "--bind", bind, "--hide-welcome-screen",

@@ -88,6 +88,8 @@ def test_modes_parse_and_save(short_scenario, tmp_path):
         parse_modes("off,save")
     sim = Simulation(short_scenario)
     assert RerunSink.for_mode("off", sim) is None
+    with pytest.raises(ValueError, match="spawn or serve, not both"):
+        RerunSink.for_mode("spawn,serve", sim)
     sink = RerunSink.for_mode("save", sim, recordings_dir=tmp_path / "recordings")
     block = sim.step(500)
     sink.write(block)
@@ -136,3 +138,23 @@ def test_connect_streams_to_a_running_viewer(short_scenario, tmp_path):
             assert time.monotonic() < deadline, state
             time.sleep(0.2)
     verify(tmp_path / "c.rrd")
+
+
+def test_serve_on_a_busy_port_is_a_clear_error(short_scenario):
+    import socket
+
+    sim = Simulation(short_scenario)
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        with pytest.raises(ValueError, match=f"rerun_bind: cannot listen on 127.0.0.1:{port}"):
+            RerunSink.for_mode("serve", sim, port=port)
+
+
+def test_spawn_without_a_display_is_a_clear_error(short_scenario, monkeypatch):
+    for var in ("DISPLAY", "WAYLAND_DISPLAY", "WAYLAND_SOCKET"):
+        monkeypatch.delenv(var, raising=False)
+    sim = Simulation(short_scenario)
+    with pytest.raises(ValueError, match="rerun: spawn.*display"):
+        RerunSink.for_mode("spawn", sim, port=scene.free_port())

@@ -140,10 +140,13 @@ def test_wheel_outline_shows_the_flat(short_run):
     _, outline = rrd_column_static(path, "/world/wheel_0/outline", "LineStrips3D:strips")
     pts = np.asarray(outline[0])
     r = np.hypot(pts[:, 0], pts[:, 2])
-    phi = np.arctan2(pts[:, 0], -pts[:, 2])  # body angle, 0 = straight down in the wheel frame
+    phi = np.linspace(0.0, 2 * np.pi, pts.shape[0])  # body angle, 0 = straight down in the wheel frame
+    drawn = np.arctan2(pts[:, 0], -pts[:, 2])
+    np.testing.assert_allclose(np.angle(np.exp(1j * (drawn - phi))), 0.0, atol=1e-6)
     r0 = sim.wheels[0].radius_m
-    np.testing.assert_allclose(r, r0 + k * (sim.profiles[0].radius_at(phi) - r0), atol=1e-6)
-    flat_phi = phi[np.argmin(r)]
+    # R(phi) as the contact kernel interpolates it, exaggerated.
+    np.testing.assert_allclose(r, r0 + k * (sim.profiles[0].table_radius_at(phi) - r0), atol=1e-6)
+    flat_phi = drawn[np.argmin(r)]
     assert abs(flat_phi) < 0.05  # the flat's centre is at angle_deg = 0
     assert r0 - r.min() > k * 1e-3  # the flat is ~1.3 mm deep: a visible dent at this scale
 
