@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import os
 import sys
 import time
@@ -36,7 +35,7 @@ FIGURES = ["static_wheel_load_n", "peak_contact_force_n", "peak_contact_force_ti
 def _detector_columns(inst: dict | None) -> dict:
     if not inst:
         return {}
-    measured = [w for w in inst["wheels"] if w["bridges_measured"] and not math.isnan(w["peak_load_n"])]
+    measured = [w for w in inst["wheels"] if w["bridges_measured"]]
     if not measured:
         return {"detector_wheels_measured": 0}
     worst = max(measured, key=lambda w: w["peak_load_n"])

@@ -11,6 +11,7 @@ once it has passed the last gauge of the site; `events()` hands each final summa
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -23,7 +24,7 @@ from .config import DetectorSpec
 class WheelSummary:
     wheel: int
     static_load_n: float
-    peak_load_n: float  # NaN: no bridge has measured this wheel yet
+    peak_load_n: float  # NaN (None in as_dict): no bridge has measured this wheel yet
     peak_time_s: float
     peak_bridge: str
     mean_load_n: float  # mean over every measured sample of every bridge
@@ -34,7 +35,8 @@ class WheelSummary:
     complete: bool  # the wheel has passed the whole site
 
     def as_dict(self) -> dict:
-        return asdict(self)
+        """Plain data; NaN (not measured) as None, so JSON summaries stay standard JSON."""
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in asdict(self).items()}
 
 
 class _Pass:

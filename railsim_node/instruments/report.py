@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 MAX_WHEEL_LINES = 16
 
 
@@ -12,7 +10,7 @@ def detector_lines(inst: dict) -> list[str]:
     lines = [f"  wheel detector ({len(wheels)} wheels, alarms at "
              f"{', '.join(f'{lv / 1e3:.0f}' for lv in inst['alarm_levels_n'])} kN):"]
     for w in wheels[:MAX_WHEEL_LINES]:
-        if w["bridges_measured"] == 0 or math.isnan(w["peak_load_n"]):
+        if w["bridges_measured"] == 0:
             lines.append(f"    wheel {w['wheel']:3d}: not measured (has not reached the instrumented cribs)")
             continue
         alarm = f"  ALARM >= {w['alarm_level_n'] / 1e3:.0f} kN" if w["alarm_index"] else ""

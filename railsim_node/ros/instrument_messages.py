@@ -204,8 +204,8 @@ class InstrumentMessages:
             text = ("not measured" if e.bridges_measured == 0 else
                     f"peak {e.peak_load_n / 1e3:.1f} kN, dynamic ratio {e.dynamic_ratio:.2f}"
                     + (f", above {e.alarm_level_n / 1e3:.0f} kN" if e.alarm_index else ""))
-            values = [KeyValue(key=k, value=f"{v:.9g}" if isinstance(v, float) else str(v))
-                      for k, v in e.as_dict().items()]
+            values = [KeyValue(key=k, value="" if v is None else f"{v:.9g}" if isinstance(v, float) else str(v))
+                      for k, v in e.as_dict().items()]  # "" = not measured
             msg.status.append(DiagnosticStatus(level=level, name=f"railsim wheel detector: wheel {e.wheel}",
                                                message=text, hardware_id="railsim_wild", values=values))
         return msg

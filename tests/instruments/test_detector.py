@@ -107,3 +107,28 @@ def test_whole_wagon_passes_with_its_own_loads():
     # passing times follow the wheel offsets (0, -1.85, -8.65, -10.5 m)
     t_mid = [(MID_CRIB_4_M - 2.0 - off) / speed for off in sim.wheel_offset_m]
     assert all(abs(w["peak_time_s"] - t) < 0.45 * 0.4435 / speed for w, t in zip(wheels, t_mid))
+
+
+def test_detector_gating_and_events_without_a_core():
+    """The detector alone on a made-up signal: gating by wheel position, events once, JSON-safe."""
+    import json
+    from types import SimpleNamespace
+
+    from railsim_node.instruments.config import DetectorSpec
+    from railsim_node.instruments.detector import WheelDetector
+    from railsim_node.instruments.instrument_set import Reading
+
+    sim = SimpleNamespace(scenario=SimpleNamespace(vehicle=SimpleNamespace(start_position_m=0.0, speed_m_s=10.0)),
+                          wheel_offset_m=np.array([0.0, -5.0]), static_wheel_load_n=np.array([1e5, 1e5]))
+    det = WheelDetector(sim, [("c", 1.0, 1.5, 0.0)], DetectorSpec(alarm_levels_n=(3.5e5, 4e5), edge_margin_m=0.1))
+    t = np.arange(1, 2001) * 1e-4  # 0.2 s: wheel 0 from 0 to 2 m, wheel 1 still at -3 m
+    load = np.where((t > 0.11) & (t < 0.14), 1e5, 0.0)
+    load[1250] = 3.8e5  # t = 0.1251 s, wheel 0 at 1.251 m: inside the gated zone [1.1, 1.4]
+    det.feed({"c": Reading("c", t, load[:, None], ("load",), ("N",))})
+    (event,) = det.events()
+    assert event.wheel == 0 and event.peak_load_n == 3.8e5 and event.peak_time_s == pytest.approx(0.1251)
+    assert event.alarm_index == 1 and event.alarm_level_n == 3.5e5 and event.dynamic_ratio == pytest.approx(3.8)
+    assert det.events() == []  # once
+    w1 = det.wheel_summaries()[1].as_dict()
+    assert w1["bridges_measured"] == 0 and w1["peak_load_n"] is None and not w1["complete"]
+    json.loads(json.dumps(w1), parse_constant=lambda c: pytest.fail(f"non-standard JSON {c}"))
