@@ -109,3 +109,12 @@ def test_dask_scheduler(tmp_path):
     assert len(rows) == 4 and all(r["status"] == "ok" for r in rows)
     assert all((out / "recordings" / f"{r['id']}.mcap").stat().st_size > 0 for r in rows)
     assert json.loads((out / "cases.json").read_text())[0]["name"] == "round"
+
+
+def test_example_sweep_file_expands(tmp_path):
+    from railsim_node.commands.sweep_spec import load_sweep
+    from railsim_node.instruments.config import DEFAULT_INSTRUMENTS_FILE
+    sw = load_sweep(DEFAULT_INSTRUMENTS_FILE.parent / "sweeps" / "example.yaml", tmp_path)
+    assert len(sw.cases) == 18 and len({c.id for c in sw.cases}) == 18
+    assert sw.param_keys == ("vehicle.speed_kmh", "wheel.flats", "vehicle.car_body_mass_kg")
+    assert all(c.instruments == str(DEFAULT_INSTRUMENTS_FILE) for c in sw.cases)
