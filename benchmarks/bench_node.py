@@ -6,11 +6,13 @@
 1. core:  Simulation.step() in chunks to the duration (nothing else), best of --repeat.
 2. node:  railsim-node in a subprocess, real_time_factor 0 (as fast as possible), recording off;
           its "real-time factor ... over the run" (sim time / wall time from the first chunk to
-          done), best of --repeat. --record adds a run with the MCAP recording on; --subscriber
-          a run with a second process subscribed to every topic.
+          done) and the same per CPU second of the node process (all threads), best of --repeat.
+          --record adds runs with the MCAP recording on (benchmarks/bench_recording.py measures
+          that overhead in detail); --subscriber runs with a second process subscribed to every topic.
 3. where the node's time goes, per output sample, measured in this process: building the
    messages (MessageBuilder.messages) and publishing them (rclpy, no subscriber).
-Target (issue 3): node <= 15 % over the core at the default output rates.
+Target (issue 3): node <= 15 % over the core at the default output rates. The CPU-time figures
+hold on a loaded machine; the wall-time ones only on an idle one.
 Runs alternate core / node so that load from other processes hits both alike.
 """
 
@@ -32,19 +34,22 @@ NODE_EXE = Path(sys.executable).with_name("railsim-node")
 CHUNK_STEPS = 3000
 
 
-def core_factor(overrides: list[str]) -> float:
+def core_factor(overrides: list[str]) -> tuple[float, float]:
+    """(sim s per wall s, sim s per CPU s) of Simulation.step() alone."""
     from railsim_node.sim import Simulation, load_scenario
     sim = Simulation(load_scenario(None, overrides))
     sim.step(100)
     sim.reset()
     total = int(round(sim.scenario.solver.duration_s / sim.dt_s))
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     while sim.steps < total:
         sim.step(min(CHUNK_STEPS, total - sim.steps))
-    return sim.time_s / (time.perf_counter() - t0)
+    return sim.time_s / (time.perf_counter() - t0), sim.time_s / (time.process_time() - c0)
 
 
-def node_factor(overrides: list[str], env: dict, record: Path | None = None, subscriber: bool = False) -> float:
+def node_factor(overrides: list[str], env: dict, record: Path | None = None,
+                subscriber: bool = False) -> tuple[float, float]:
+    """(sim s per wall s, sim s per CPU s of the node process) over the node's run (from its log)."""
     args = [str(NODE_EXE), "--ros-args", "-p", "real_time_factor:=0.0", "-p",
             f"record_path:={record if record else chr(39) * 2}", "-p", f"scenario_set:={'; '.join(overrides)}"]
     sub = None
@@ -58,10 +63,10 @@ def node_factor(overrides: list[str], env: dict, record: Path | None = None, sub
         if sub is not None:
             sub.terminate()
             sub.wait()
-    m = re.search(r"real-time factor ([0-9.eE+-]+) over the run", out.stdout + out.stderr)
+    m = re.search(r"real-time factor ([0-9.eE+-]+) over the run \(([0-9.eE+-]+) per CPU second\)", out.stdout + out.stderr)
     if out.returncode != 0 or not m:
         raise RuntimeError(f"railsim-node failed ({out.returncode}):\n{out.stdout}\n{out.stderr}")
-    return float(m.group(1))
+    return float(m.group(1)), float(m.group(2))
 
 
 def breakdown(overrides: list[str], domain: int) -> dict:
@@ -97,6 +102,20 @@ def breakdown(overrides: list[str], domain: int) -> dict:
             "build_us_per_message": 1e6 * build / len(msgs), "publish_us_per_message": 1e6 * publish / len(msgs)}
 
 
+def summarise(runs: dict, base: str = "core") -> dict:
+    """Best factor of each kind (wall: least disturbed run; CPU: robust to load) and the
+    overheads over `base`: base factor / factor - 1 (the extra time per simulated second)."""
+    out = {}
+    for kind, values in runs.items():
+        out[f"{kind}_factor_wall"] = max(w for w, _ in values)
+        out[f"{kind}_factor_cpu"] = max(c for _, c in values)
+    for kind in runs:
+        if kind != base:
+            for clock in ("wall", "cpu"):
+                out[f"{kind}_overhead_{clock}_pct"] = 100 * (out[f"{base}_factor_{clock}"] / out[f"{kind}_factor_{clock}"] - 1)
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=0.05, help="simulated seconds per run (default 0.05)")
@@ -110,28 +129,25 @@ def main() -> int:
     domain = 90 + os.getpid() % 10
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     os.environ.update(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    cores, nodes = [], []
-    for i in range(a.repeat):
-        cores.append(core_factor(overrides))
-        nodes.append(node_factor(overrides, env))
-        print(f"run {i + 1}: core {cores[-1]:.5f}, node {nodes[-1]:.5f}", flush=True)
-    res = {"scenario_overrides": overrides, "core_factor": max(cores), "node_factor": max(nodes),
-           "core_runs": cores, "node_runs": nodes}
-    res["node_overhead_pct"] = 100 * (res["core_factor"] / res["node_factor"] - 1)
+    runs = {"core": [], "node": []}
+    for i in range(a.repeat):  # alternating, so that load from other processes hits both alike
+        runs["core"].append(core_factor(overrides))
+        runs["node"].append(node_factor(overrides, env))
+        print(f"run {i + 1}: core {runs['core'][-1]}, node {runs['node'][-1]} (wall, CPU)", flush=True)
     if a.record:
         with tempfile.TemporaryDirectory() as d:
-            res["node_record_factor"] = max(node_factor(overrides, env, record=Path(d) / "b.mcap")
-                                            for _ in range(a.repeat))
-        res["node_record_overhead_pct"] = 100 * (res["core_factor"] / res["node_record_factor"] - 1)
+            runs["node_record"] = [node_factor(overrides, env, record=Path(d) / f"b{i}.mcap") for i in range(a.repeat)]
     if a.subscriber:
-        res["node_subscriber_factor"] = max(node_factor(overrides, env, subscriber=True) for _ in range(a.repeat))
-        res["node_subscriber_overhead_pct"] = 100 * (res["core_factor"] / res["node_subscriber_factor"] - 1)
+        runs["node_subscriber"] = [node_factor(overrides, env, subscriber=True) for _ in range(a.repeat)]
+    res = {"scenario_overrides": overrides, "load_average_1min": os.getloadavg()[0], "runs": runs}
+    res.update(summarise(runs))
     res["breakdown"] = breakdown(overrides, domain)
     print(json.dumps(res, indent=2))
     if a.json:
         a.json.write_text(json.dumps(res, indent=2) + "\n")
-    ok = res["node_overhead_pct"] <= 15.0
-    print(f"node costs {res['node_overhead_pct']:.1f} % over the core (target <= 15 %): {'OK' if ok else 'OVER'}")
+    ok = res["node_overhead_cpu_pct"] <= 15.0
+    print(f"node costs {res['node_overhead_cpu_pct']:.1f} % CPU time ({res['node_overhead_wall_pct']:.1f} % wall time) "
+          f"over the core (target <= 15 %): {'OK' if ok else 'OVER'}")
     return 0
 
 

@@ -3,7 +3,8 @@
 #   bash launch_scripts/replay.sh recordings/paper_2014-20260101-120000.mcap [--rate 0.1] [--loop]
 # Relies on `railsim replay` (railsim_node/commands, issue 4): recorded QoS, timing by log_time,
 # --rate, --loop, --start-offset, --playback-duration, --topics/--exclude-topics, --clock [HZ],
-# --start-paused with ~/pause ~/resume ~/step services. Defaults here: --clock (publish /clock,
+# --start-paused with ~/pause ~/resume ~/toggle_paused ~/play_next services, keys (space, s, q)
+# in a terminal; FILE may be a `ros2 bag record` directory. Defaults here: --clock (publish /clock,
 # so subscribers can run with use_sim_time:=true) and --delay 1 (lets subscribers connect).
 set -euo pipefail
 cd "$(dirname "$0")/.."

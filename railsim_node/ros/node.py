@@ -36,6 +36,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from std_srvs.srv import Trigger
 
 from ..recording.qos import wait_for_acks
+from ..recording.writer import COMPRESSIONS, Recorder, RecordingError
 from ..sim import ParameterError, SimulationError
 from .instrument_messages import build_simulation
 from .messages import clock_message, scenario_yaml, stamp_ns
@@ -204,25 +205,30 @@ class RailsimNode(Node):
         path = self._p("record_path")
         if not path:
             return
-        try:
-            from ..recording.writer import Recorder
-        except ImportError as exc:
-            self.get_logger().warning(f"record_path set but railsim_node.recording is missing ({exc}); not recording")
-            return
         utc = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
         path = Path(str(path).replace("{scenario}", self.sim.scenario.name).replace("{utc}", utc))
         if self._record_count:
             path = path.with_name(f"{path.stem}_reset{self._record_count}{path.suffix or '.mcap'}")
         self._record_count += 1
-        path.parent.mkdir(parents=True, exist_ok=True)
         topics = [t.strip() for t in self._p("record_topics").split(",") if t.strip()] or None
+        unknown = sorted(set(topics or ()) - set(self.builder.topic_types()))
+        if unknown:
+            raise ParameterError(f"parameter record_topics: {', '.join(unknown)} not published by this node "
+                                 f"(choose from the topics in msgs_config/topics.yaml, or '' for all)")
+        compression = self._p("record_compression")
+        if compression not in COMPRESSIONS:
+            raise ParameterError(f"parameter record_compression: {compression!r} is not one of {', '.join(COMPRESSIONS)}")
         split_mb = float(self._p("record_split_size_mb"))
         split_s = float(self._p("record_split_duration_s"))
-        self._recorder = Recorder(path, self.builder.topic_types(), self.builder.qos(), scenario_yaml(self.sim),
-                                  topics=topics, compression=self._p("record_compression"),
-                                  split_size_bytes=int(split_mb * 1e6) if split_mb > 0 else None,
-                                  split_duration_s=split_s if split_s > 0 else None,
-                                  flush_interval_s=float(self._p("record_flush_interval_s")))
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            self._recorder = Recorder(path, self.builder.topic_types(), self.builder.qos(), scenario_yaml(self.sim),
+                                      topics=topics, compression=compression,
+                                      split_size_bytes=int(split_mb * 1e6) if split_mb > 0 else None,
+                                      split_duration_s=split_s if split_s > 0 else None,
+                                      flush_interval_s=float(self._p("record_flush_interval_s")))
+        except OSError as exc:
+            raise ParameterError(f"parameter record_path: cannot write {path}: {exc.strerror}") from None
 
     def _open_rerun(self) -> None:
         mode = self._p("rerun")
@@ -542,7 +548,7 @@ def _run(args) -> int:
         if rclpy.ok():
             raise
         code = node.exit_code if node is not None else 0  # shut down by a signal mid-callback
-    except (ParameterError, ParameterException, ValueError) as exc:
+    except (ParameterError, ParameterException, ValueError, RecordingError) as exc:
         print(f"railsim-node: error: {_one_line(exc)}", file=sys.stderr)
         code = 2
     finally:

@@ -196,11 +196,16 @@ def test_runtime_parameter_changes(probe, start_node):
     ("output_rate_hz", 0.0, ["output_rate_hz", "1"]),
 ])
 def test_bad_parameter_file_one_line_error(ros_env, tmp_path, key, value, words):
-    import subprocess
-    from ros_harness import NODE_EXE, REPO
     f = tmp_path / "bad.yaml"
     f.write_text(f"railsim_node:\n  ros__parameters:\n    record_path: ''\n    {key}: {value}\n")
-    r = subprocess.run([str(NODE_EXE), "--ros-args", "--params-file", str(f)], env=ros_env[1], cwd=REPO,
+    _assert_one_line_error(["--params-file", str(f)], ros_env[1], words)
+
+
+def _assert_one_line_error(ros_args: list[str], env: dict, words: list[str]) -> None:
+    """railsim-node with these ROS arguments fails with one stderr line holding `words`."""
+    import subprocess
+    from ros_harness import NODE_EXE, REPO
+    r = subprocess.run([str(NODE_EXE), "--ros-args", *ros_args], env=env, cwd=REPO,
                        capture_output=True, text=True, timeout=60)
     assert r.returncode != 0
     lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
@@ -276,3 +281,15 @@ def test_reset_while_recording_starts_a_new_file(probe, start_node, tmp_path):
         stamps = [m.log_time for m in r.messages() if m.topic == SAMPLE_TOPIC]
         assert stamps == [k * NS // 2000 for k in range(1, n_samples + 1)], stamps
         assert sum(1 for m in r.messages() if m.topic == "/railsim/scenario") == 1
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("record_compression", "bz2", ["record_compression", "zstd"]),
+    ("record_topics", "/railsim/nope", ["record_topics", "/railsim/nope"]),
+    ("record_path", "/proc/railsim/x.mcap", ["record_path", "/proc/railsim"]),
+])
+def test_bad_recording_parameter_one_line_error(ros_env, tmp_path, key, value, words):
+    params = dict(FAST, record_path=str(tmp_path / "r.mcap"))
+    params[key] = value
+    _assert_one_line_error([a for k, v in params.items() for a in ("-p", f"{k}:={v}")], ros_env[1], words)
+    assert not (tmp_path / "r.mcap").exists()
