@@ -72,10 +72,14 @@ class WheelDetector:
                 continue
             self._last_t = max(self._last_t, float(r.time_s[-1]))
             load = r.channel("load")
-            x = self._x0[None, :] + self._speed * (r.time_s[:, None] - delay)  # (n, wheels)
+            # only the wheels that are in the gated zone at some time of this block (long trains)
+            x_first = self._x0 + self._speed * (r.time_s[0] - delay)
+            x_last = self._x0 + self._speed * (r.time_s[-1] - delay)
+            near = np.flatnonzero((x_last >= x_left + m) & (x_first <= x_right - m))
+            x = self._x0[None, near] + self._speed * (r.time_s[:, None] - delay)  # (n, near wheels)
             inside = (x >= x_left + m) & (x <= x_right - m)
-            for w in np.flatnonzero(inside.any(axis=0)):
-                sel = inside[:, w]
+            for j in np.flatnonzero(inside.any(axis=0)):
+                w, sel = near[j], inside[:, j]
                 vals = load[sel]
                 p = self._passes[(int(w), name)]
                 i = int(np.argmax(vals))
