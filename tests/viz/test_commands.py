@@ -38,6 +38,15 @@ def test_view_builds_the_same_scene(short_files, viewed):
     _, q_rec = rrd_column(viewed, "/world/wheel_0", "Transform3D:quaternion")
     _, q_live = rrd_column(live_rrd, "/world/wheel_0", "Transform3D:quaternion")
     np.testing.assert_allclose(np.asarray(q_rec)[:, 0], np.asarray(q_live)[:, 0], atol=1e-5)
+    # Sleepers, soil masses, contact point and force arrow: the recording carries them all.
+    for entity, component in [("/world/sleepers", "Boxes3D:centers"), ("/world/soil/layer_1", "Boxes3D:centers"),
+                              ("/world/soil/layer_3", "Boxes3D:centers"), ("/world/contact_0", "Points3D:positions"),
+                              ("/world/force_0", "Arrows3D:vectors"), ("/world/bogie_0", "Boxes3D:centers")]:
+        _, rec = rrd_column(viewed, entity, component)
+        _, live = rrd_column(live_rrd, entity, component)
+        assert len(rec) == len(live) == len(block.fields), entity
+        for i in (0, len(rec) // 2, len(rec) - 1):
+            np.testing.assert_allclose(np.asarray(rec[i]), np.asarray(live[i]), atol=2e-6, err_msg=entity)
 
 
 def test_recording_data_matches_the_run(short_files):
@@ -71,6 +80,15 @@ def test_report_pngs_plot_the_files_data(short_files, tmp_path):
     t, rail = independent_messages(mcap, "/railsim/wheel_0/rail")
     defl = report.line("rail", "rail deflection under the wheel")
     np.testing.assert_allclose(defl.y, [-m.vector.x * 1e3 for m in rail], rtol=1e-12)  # z up -> down +
+    vel, acc = report.line("rail", "rail velocity"), report.line("rail", "rail acceleration")
+    np.testing.assert_allclose(vel.y, [-m.vector.y for m in rail], rtol=1e-12)
+    np.testing.assert_allclose(acc.y, [-m.vector.z for m in rail], rtol=1e-12)
+    t, pen = independent_messages(mcap, "/railsim/wheel_0/penetration")
+    np.testing.assert_allclose(report.line("penetration", "penetration (negative: gap)").y,
+                               [m.vector.x * 1e3 for m in pen], rtol=1e-12)
+    t, imu = independent_messages(mcap, f"/railsim/sleeper_{sim.observed_sleepers[0]}/imu")
+    np.testing.assert_allclose(report.line("accelerations", "sleeper acceleration").y,
+                               [-m.linear_acceleration.z for m in imu], rtol=1e-12)
     n = sim.observed_sleepers[0]
     t, imu = independent_messages(mcap, f"/railsim/sleeper_{n}/soil_2/imu")
     soil = report.line("accelerations", "soil acceleration", f"sleeper {n} soil layer 2")

@@ -1,5 +1,6 @@
 """The node's `rerun` parameter, end to end: railsim-node in a subprocess (its own ROS_DOMAIN_ID,
-discovery on localhost only) saving an .rrd and serving gRPC at once; bad values end it with one line."""
+discovery on localhost only) saving an .rrd and serving gRPC at once, its MCAP recording viewed
+again; bad values end it with one line."""
 
 from __future__ import annotations
 
@@ -33,8 +34,9 @@ def _node(tmp_path: Path, **params) -> subprocess.Popen:
 
 def test_node_saves_and_serves_at_once(tmp_path):
     port = scene.free_port()
-    rrd = tmp_path / "node.rrd"
-    proc = _node(tmp_path, rerun="save,serve", rerun_path=str(rrd), rerun_bind=f"127.0.0.1:{port}")
+    rrd, mcap = tmp_path / "node.rrd", tmp_path / "node.mcap"
+    proc = _node(tmp_path, rerun="save,serve", rerun_path=str(rrd), rerun_bind=f"127.0.0.1:{port}",
+                 record_path=str(mcap))
     seen: set[str] = set()
     try:
         deadline = time.monotonic() + 60
@@ -53,6 +55,15 @@ def test_node_saves_and_serves_at_once(tmp_path):
     assert rows["/world/rail"] == round(DURATION_S * FIELD_RATE_HZ)
     assert rows["/plots/contact_force/wheel_0"] == round(DURATION_S * 2000.0)
     assert scene.rrd_time_range(rrd)[1] == pytest.approx(DURATION_S)
+    # The node's own recording carries what the scene needs: `railsim view` rebuilds it.
+    from railsim_node.cli import main
+
+    viewed = tmp_path / "viewed.rrd"
+    assert main(["view", str(mcap), "-o", str(viewed)]) == 0
+    verify(viewed)
+    again = scene.rrd_entity_rows(viewed)
+    for e in ("/world/rail", "/world/sleepers", "/world/wheel_0", "/world/bogie_0", "/plots/contact_force/wheel_0"):
+        assert again[e] == rows[e], e
 
 
 @pytest.mark.parametrize("param, value, words", [("rerun", "screen", "allowed: off, save, spawn"),
