@@ -123,24 +123,38 @@ def _report(out: SweepOutput, row: dict, done: int, total: int) -> None:
     out.add(row)
 
 
-def _run_local(pending: list[Case], workers: int, on_row) -> None:
+def _run_local(pending: list[Case], workers: int, on_row, on_error) -> None:
     if workers <= 1 or len(pending) <= 1:
         for case in pending:
-            on_row(run_case(case))
+            try:
+                row = run_case(case)
+            except Exception as exc:  # noqa: BLE001  (one broken case must not end the sweep)
+                on_error(case, exc)
+            else:
+                on_row(row)
         return
     # spawn: workers start clean (no copied numba/ROS state of this process)
     with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(run_case, c) for c in pending]
+        futures = {pool.submit(run_case, c): c for c in pending}
         try:
-            for fut in as_completed(futures):
-                on_row(fut.result())
+            _collect(as_completed(futures), futures, on_row, on_error)
         except BaseException:
             for fut in futures:
                 fut.cancel()
             raise
 
 
-def _run_dask(pending: list[Case], address: str, on_row) -> None:
+def _collect(done_iter, cases: dict, on_row, on_error) -> None:
+    for fut in done_iter:
+        try:
+            row = fut.result()
+        except Exception as exc:  # noqa: BLE001
+            on_error(cases[fut], exc)
+        else:
+            on_row(row)
+
+
+def _run_dask(pending: list[Case], address: str, on_row, on_error) -> None:
     from ..cli import CommandError
     try:
         from distributed import Client
@@ -152,9 +166,8 @@ def _run_dask(pending: list[Case], address: str, on_row) -> None:
     except (OSError, TimeoutError, ValueError) as exc:
         raise CommandError(f"--scheduler {address}: cannot connect ({exc})") from None
     try:
-        futures = [client.submit(run_case, c, key=f"railsim-{c.id}", pure=False) for c in pending]
-        for fut in dask_completed(futures):
-            on_row(fut.result())
+        futures = {client.submit(run_case, c, key=f"railsim-{c.id}", pure=False): c for c in pending}
+        _collect(dask_completed(list(futures)), futures, on_row, on_error)
     finally:
         client.close()
 
@@ -182,14 +195,23 @@ def run_sweep(args) -> int:
         count[0] += 1
         _report(out, row, count[0], total)
 
+    broken: list[str] = []
+
+    def on_error(case: Case, exc: Exception) -> None:
+        """No row: the case counts as not run, and runs again when the sweep is started again."""
+        count[0] += 1
+        broken.append(case.id)
+        print(f"[{count[0]}/{total}] {case.id} error (not recorded as done): {type(exc).__name__}: "
+              f"{str(exc).splitlines()[0] if str(exc) else ''}", flush=True)
+
     started = time.perf_counter()
     if pending:
         if args.scheduler:
-            _run_dask(pending, args.scheduler, on_row)
+            _run_dask(pending, args.scheduler, on_row, on_error)
         else:
-            _run_local(pending, args.workers or os.cpu_count() or 1, on_row)
+            _run_local(pending, args.workers or os.cpu_count() or 1, on_row, on_error)
     csv_path = out.write_csv()
-    failed = sum(1 for row in out.rows() if row["status"] != "ok")
+    failed = sum(1 for row in out.rows() if row["status"] != "ok") + len(broken)
     print(f"sweep {sweep.name}: {len(pending)} cases run in {time.perf_counter() - started:.1f} s; "
           f"summary {csv_path}" + (f"; {failed} failed" if failed else ""), file=sys.stdout)
     return 1 if failed else 0

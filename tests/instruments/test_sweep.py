@@ -118,3 +118,22 @@ def test_example_sweep_file_expands(tmp_path):
     assert len(sw.cases) == 18 and len({c.id for c in sw.cases}) == 18
     assert sw.param_keys == ("vehicle.speed_kmh", "wheel.flats", "vehicle.car_body_mass_kg")
     assert all(c.instruments == str(DEFAULT_INSTRUMENTS_FILE) for c in sw.cases)
+
+
+def test_a_broken_case_does_not_end_the_sweep(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "out"
+    real = sweep_mod.run_case
+
+    def flaky(case):
+        if case.index == 0:
+            raise OSError("disk full")
+        return real(case)
+
+    monkeypatch.setattr(sweep_mod, "run_case", flaky)
+    args = ["simulate", "--sweep", str(_sweep_file(tmp_path)), "--out", str(out), "--workers", "1"]
+    assert main(args) == 1
+    assert "error (not recorded as done): OSError: disk full" in capsys.readouterr().out
+    assert len(_rows(out)) == 3
+    monkeypatch.setattr(sweep_mod, "run_case", real)
+    assert main(args) == 0 and len(_rows(out)) == 4
+    assert "3 already done, 1 to run" in capsys.readouterr().out
