@@ -3,7 +3,9 @@
 Per case (sweep_spec.py) one MCAP recording (recordings/<id>.mcap) and one summary row. A row
 is written (rows/<id>.json, atomically) only when its case has finished, and summary.csv is
 rebuilt from the rows after every case; so an interrupted sweep, started again with the same
-command, runs only the cases without a row (a half-written recording is overwritten).
+command, runs only the cases without a row (a half-written recording is overwritten). A case
+that raises (e.g. a full disk) is reported, gets no row and so runs again next time; a solver
+failure is a result (row status "failed").
 
 Local: a pool of `--workers` processes (default: every core; 1 = in this process). Distributed:
 `--scheduler tcp://HOST:PORT` submits each case to an existing Dask distributed scheduler; its
