@@ -36,3 +36,4 @@ railsim_node:
     rerun_path: ""
     rerun_url: ""
     rerun_bind: "127.0.0.1:9876"      # where spawn's viewer / serve's gRPC server listen
+    rerun_scale: 50.0                 # exaggeration of vertical displacements in the 3D scene

@@ -23,6 +23,8 @@ def register(sub) -> None:
     p.add_argument("--summary", type=Path, help="write the run's summary figures as JSON")
     p.add_argument("--mcap", type=Path, help="record every topic the node would publish to this MCAP file")
     p.add_argument("--rrd", type=Path, help="write the rerun 3D scene to this .rrd file")
+    from .view import add_scene_arguments  # --scale, --force-scale, --frame-every, --no-plots (for --rrd)
+    add_scene_arguments(p)
     p.add_argument("--progress", choices=["auto", "on", "off"], default="auto",
                    help="progress bar on stderr (auto: when stderr is a terminal)")
     # wayside instruments and scenario sweeps (issue 5): railsim_node/instruments, commands/sweep.py
@@ -56,7 +58,8 @@ def open_sinks(args, sim: Simulation, instruments=None) -> list[Sink]:
         sinks.append(instruments)
     if args.rrd:
         from ..viz.rerun_sink import RerunSink
-        sinks.append(RerunSink(args.rrd, sim))
+        from .view import settings_from_args
+        sinks.append(RerunSink(args.rrd, sim, settings=settings_from_args(args)))
     return sinks
 
 

@@ -31,7 +31,6 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
 from rclpy._rclpy_pybind11 import RCLError
 from std_srvs.srv import Trigger
 
@@ -39,8 +38,8 @@ from ..recording.qos import wait_for_acks
 from ..recording.writer import COMPRESSIONS, Recorder, RecordingError
 from ..sim import ParameterError, SimulationError
 from .instrument_messages import build_simulation
-from .messages import clock_message, scenario_yaml, stamp_ns
-from .params import (DEFAULT_RECORD_PATH, NODE_SETTINGS, REBUILD, SCENARIO_KEYS, STARTUP_ONLY,
+from .messages import clock_message, scenario_yaml, stamp_ns, wire_messages
+from .params import (NODE_SETTINGS, REBUILD, SCENARIO_KEYS, STARTUP_ONLY,
                      build_scenario, scenario_defaults)
 from .topics import load_topic_map
 
@@ -184,12 +183,9 @@ class RailsimNode(Node):
         # Wayside instruments (issue 5, ros/instrument_messages.py): with instruments_file '' this
         # is Simulation(scenario) + MessageBuilder; with a file the builder adds their topics.
         self.sim, self.builder = build_simulation(scenario, self.topic_map, self._p("instruments_file"))
-        self.builder.messages(self.sim.step(WARMUP_STEPS // 10))  # loads the compiled kernel
+        wire_messages(self.builder, self.sim.step(WARMUP_STEPS // 10))  # loads the compiled kernel
         started = time.perf_counter()
-        block = self.sim.step(WARMUP_STEPS)
-        for _, msg, _ in self.builder.messages(block):
-            if not isinstance(msg, bytes):  # instrument messages come serialized already
-                serialize_message(msg)  # about what publishing costs
+        wire_messages(self.builder, self.sim.step(WARMUP_STEPS))  # about what a chunk costs
         self._cost_per_step = (time.perf_counter() - started) / WARMUP_STEPS
         self.sim.reset()
         self.builder.reset()
@@ -240,7 +236,7 @@ class RailsimNode(Node):
             path = self._recorder.paths[0].with_suffix(".rrd")
         bind, port = parse_bind(self._p("rerun_bind"))
         self._rerun = RerunSink.for_mode(mode, self.sim, path=path, url=self._p("rerun_url") or None,
-                                         bind=bind, port=port)
+                                         bind=bind, port=port, scale=float(self._p("rerun_scale")))
 
     def close_sinks(self) -> None:
         for sink in (self._recorder, self._rerun):
@@ -337,13 +333,14 @@ class RailsimNode(Node):
 
     def _publish_block(self, block) -> None:
         pubs, rec = self._pubs, self._recorder
-        msgs = self.builder.messages(block)
+        entries = wire_messages(self.builder, block)  # exact wire bytes: the same go out and into the file
         if rec is None:
-            for topic, msg, _ in msgs:
-                pubs[topic].publish(msg)
+            for topic, data, _ in entries:
+                pubs[topic].publish(data)
         else:
-            for topic, msg, stamp in msgs:
-                self._send(topic, msg, stamp)
+            for topic, data, stamp in entries:
+                pubs[topic].publish(data)
+                rec.write_wire(topic, data, stamp)
         if self._rerun is not None:
             self._rerun.write(block)
 
@@ -355,7 +352,7 @@ class RailsimNode(Node):
             return
         data = self._recorder.serialize(topic, msg)
         self._pubs[topic].publish(data)
-        self._recorder.write(topic, data, stamp)
+        self._recorder.write_wire(topic, data, stamp)
 
     def _publish_clock(self) -> None:
         t_ns = stamp_ns(self.sim.time_s)

@@ -39,7 +39,8 @@ REBUILD = set(SCENARIO_KEYS) - {"duration_s"}
 
 STARTUP_ONLY = {"scenario_file", "scenario_set", "topic_map", "instruments_file", "record_path", "record_topics",
                 "record_compression", "record_split_size_mb", "record_split_duration_s",
-                "record_flush_interval_s", "rerun", "rerun_path", "rerun_url", "rerun_bind"}
+                "record_flush_interval_s", "rerun", "rerun_path", "rerun_url", "rerun_bind",
+                "rerun_scale"}
 
 DEFAULT_RECORD_PATH = "recordings/{scenario}-{utc}.mcap"
 
@@ -81,6 +82,8 @@ NODE_SETTINGS = [
     NodeSetting("rerun_url", "", "viewer URL for rerun=connect; '' = rerun+http://127.0.0.1:9876/proxy"),
     NodeSetting("rerun_bind", "127.0.0.1:9876", "HOST:PORT where rerun=spawn's viewer and rerun=serve's gRPC "
                                                "server listen (0.0.0.0:9876 = every interface)"),
+    NodeSetting("rerun_scale", 50.0, "exaggeration of vertical displacements and wheel out-of-roundness in the "
+                                     "rerun scene", (0.1, 1e4)),
 ]
 
 

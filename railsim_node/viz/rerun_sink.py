@@ -23,6 +23,7 @@ Sim time must not go back within one sink: after `sim.reset()` close the sink an
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from pathlib import Path
 
@@ -99,12 +100,15 @@ class RerunSink:
     @classmethod
     def for_mode(cls, mode, sim, path: str | Path | None = None, url: str | None = None, *,
                  port: int = 9876, bind: str = "127.0.0.1", recordings_dir: str | Path = "recordings",
-                 settings: SceneSettings | None = None, min_batch_frames: int = 20) -> "RerunSink | None":
+                 settings: SceneSettings | None = None, scale: float | None = None,
+                 min_batch_frames: int = 20) -> "RerunSink | None":
         """The node's `rerun` parameter: see the module docstring. Returns None for "off". A bad
         mode, an address a server cannot listen on, or a viewer that will not start: ValueError."""
         modes = parse_modes(mode)
         if not modes:
             return None
+        if scale is not None:  # the node's rerun_scale
+            settings = dataclasses.replace(settings or SceneSettings(), scale=scale)
         if {"spawn", "serve"} <= modes:
             raise ValueError(f"rerun: {mode!r}: the spawned viewer already serves gRPC on {bind}:{port} "
                              f"(other viewers connect there); use spawn or serve, not both")

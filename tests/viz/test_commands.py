@@ -154,13 +154,23 @@ def test_view_draws_the_vehicle_like_the_live_run(short_scenario, run_sim, tmp_p
 
 
 def test_simulate_writes_the_scene(tmp_path, capsys):
-    """`railsim simulate --rrd`: 20 ms at 2 kHz snapshots and 10 kHz samples."""
-    rrd = tmp_path / "sim.rrd"
-    assert main(["simulate", "--set", "solver.dt_s=1e-5", "--set", "solver.duration_s=0.02", "--rrd", str(rrd)]) == 0
-    verify(rrd)
+    """`railsim simulate --rrd`: 20 ms at 2 kHz snapshots and 10 kHz samples; --scale and
+    --frame-every apply."""
+    run = ["simulate", "--set", "solver.dt_s=1e-5", "--set", "solver.duration_s=0.02", "--rrd"]
+    rrd, thin = tmp_path / "sim.rrd", tmp_path / "thin.rrd"
+    assert main([*run, str(rrd)]) == 0
+    assert main([*run, str(thin), "--scale", "20", "--frame-every", "2"]) == 0
+    for path in (rrd, thin):
+        verify(path)
     rows = scene.rrd_entity_rows(rrd)
     assert rows["/world/rail"] == rows["/world/wheel_0"] == 40
     assert rows["/plots/contact_force/wheel_0"] == 200
+    assert scene.rrd_entity_rows(thin)["/world/rail"] == 20
+    _, a = rrd_column(rrd, "/world/rail", "LineStrips3D:strips")
+    _, b = rrd_column(thin, "/world/rail", "LineStrips3D:strips")
+    za, zb = np.asarray(a[-2][0])[:, 2], np.asarray(b[-1][0])[:, 2]
+    assert np.abs(za).max() > 0.01
+    np.testing.assert_allclose(zb, za * 20 / scene.SceneSettings().scale, atol=1e-6)
 
 
 @pytest.mark.parametrize("argv", [["view", "{mcap}", "-o", "/proc/railsim/x.rrd"],

@@ -11,8 +11,9 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
-from viz_helpers import listening_hosts, verify
+from viz_helpers import listening_hosts, rrd_column, verify
 
 from railsim_node.viz import scene
 
@@ -36,7 +37,7 @@ def test_node_saves_and_serves_at_once(tmp_path):
     port = scene.free_port()
     rrd, mcap = tmp_path / "node.rrd", tmp_path / "node.mcap"
     proc = _node(tmp_path, rerun="save,serve", rerun_path=str(rrd), rerun_bind=f"127.0.0.1:{port}",
-                 record_path=str(mcap))
+                 record_path=str(mcap), rerun_scale="20.0")
     seen: set[str] = set()
     try:
         deadline = time.monotonic() + 60
@@ -64,6 +65,12 @@ def test_node_saves_and_serves_at_once(tmp_path):
     again = scene.rrd_entity_rows(viewed)
     for e in ("/world/rail", "/world/sleepers", "/world/wheel_0", "/world/bogie_0", "/plots/contact_force/wheel_0"):
         assert again[e] == rows[e], e
+    # rerun_scale: the node drew the rail 20x, `view` 50x (its default).
+    _, live = rrd_column(rrd, "/world/rail", "LineStrips3D:strips")
+    _, rebuilt = rrd_column(viewed, "/world/rail", "LineStrips3D:strips")
+    z_live, z_rebuilt = np.asarray(live[-1][0])[:, 2], np.asarray(rebuilt[-1][0])[:, 2]
+    assert np.abs(z_rebuilt).max() > 0.01
+    np.testing.assert_allclose(z_live, z_rebuilt * 20 / scene.SceneSettings().scale, atol=1e-6)
 
 
 @pytest.mark.parametrize("param, value, words", [("rerun", "screen", "allowed: off, save, spawn"),
