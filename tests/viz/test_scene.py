@@ -233,3 +233,15 @@ def test_blueprint_opens_laid_out(short_run):
     (top,) = [c for c, inside in contents.items() if any(kind_of.get(v) == "3D" for v in inside)]
     (plots,) = [v for v in contents[top] if kind_of.get(v) == "container"]
     assert sorted(kind_of[v] for v in contents[plots]) == ["TimeSeries"] * 5
+
+
+def test_the_impact_shows_as_motion(short_run):
+    """At least four frames within the 2 ms around the force peak, and the drawn contact point
+    moves between them by centimetres (the exaggerated rail deflection under the wheel)."""
+    path, block, _ = short_run
+    t, points = rrd_column(path, "/world/contact_0", "Points3D:positions")
+    t_peak = block.time_s[int(np.argmax(block.contact_normal_force_n[:, 0]))]
+    near = np.abs(t - t_peak) <= 1e-3 + 1e-9
+    assert near.sum() >= 4, t[near]
+    z = np.array([p[0][2] for p in points])[near]
+    assert np.ptp(z) > 0.01, z
