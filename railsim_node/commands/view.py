@@ -16,6 +16,9 @@ def add_scene_arguments(p) -> None:
                    help=f"force arrow length per newton (default {d.force_scale_m_per_n:g} m/N)")
     p.add_argument("--frame-every", type=int, default=d.frame_every, metavar="N",
                    help="log every N-th track snapshot (default 1: all, 2 kHz of sim time by default)")
+    p.add_argument("--calm-every", type=int, default=d.calm_frame_every, metavar="N",
+                   help=f"away from impacts (contact force within {100 * d.impact_force_ratio:g} %% of the static "
+                        f"load for {1e3 * d.impact_margin_s:g} ms) log only every N-th frame (default 1: all)")
     p.add_argument("--no-plots", action="store_true", help="only the 3D view, no time series")
 
 
@@ -24,8 +27,8 @@ def settings_from_args(args):
     from ..viz.scene import SceneSettings
 
     try:
-        return SceneSettings(scale=args.scale, force_scale_m_per_n=args.force_scale,
-                             frame_every=args.frame_every, plots=not args.no_plots)
+        return SceneSettings(scale=args.scale, force_scale_m_per_n=args.force_scale, frame_every=args.frame_every,
+                             calm_frame_every=args.calm_every, plots=not args.no_plots)
     except ValueError as exc:
         raise CommandError(str(exc)) from exc
 

@@ -81,6 +81,12 @@ class SceneSettings:
     force_scale_m_per_n: float = 2.0e-6  # force arrow length: 1 m per 500 kN
     wheel_points: int = 1440  # points of the wheel outline
     frame_every: int = 1  # log every n-th track snapshot (block.fields, 2 kHz by default)
+    # Away from impacts log only every n-th of those (1 = all). A frame is near an impact when it
+    # lies within impact_margin_s of a frame whose contact force differs from the static wheel
+    # load by more than impact_force_ratio of it (any wheel; contact loss counts too).
+    calm_frame_every: int = 1
+    impact_force_ratio: float = 0.1
+    impact_margin_s: float = 0.005
     plots: bool = True  # the time series beside the 3D view
 
     def __post_init__(self):
@@ -92,6 +98,12 @@ class SceneSettings:
             raise ValueError(f"wheel_points: {self.wheel_points} must be at least 16")
         if self.frame_every < 1:
             raise ValueError(f"frame_every: {self.frame_every} must be at least 1")
+        if self.calm_frame_every < 1:
+            raise ValueError(f"calm_frame_every: {self.calm_frame_every} must be at least 1")
+        if not self.impact_force_ratio > 0:
+            raise ValueError(f"impact_force_ratio: {self.impact_force_ratio} must be positive")
+        if not self.impact_margin_s >= 0:
+            raise ValueError(f"impact_margin_s: {self.impact_margin_s} must be >= 0")
 
 
 def _scenario_key(sc) -> str:
@@ -143,6 +155,7 @@ class SceneGeometry:
     parts: tuple[Part, ...] = ()  # bogies and car bodies
     rim_columns: tuple[int, ...] = ()  # per wheel: column of the mass carrying the rim (contact mass or wheelset)
     wheel_offset_m: tuple[float, ...] = ()  # per wheel: x relative to the leading wheel
+    static_wheel_load_n: tuple[float, ...] = ()  # per wheel: what "no impact" means for calm_frame_every
     name: str = "railsim"
     scenario_key: str = ""  # short hash of the scenario: the recording id of files
 
@@ -164,6 +177,7 @@ class SceneGeometry:
             focus_x_m=_first_contact_x(sc),
             parts=parts, rim_columns=rim,
             wheel_offset_m=tuple(float(d) for d in sim.wheel_offset_m),
+            static_wheel_load_n=tuple(float(f) for f in sim.static_wheel_load_n),
             name=sc.name,
             scenario_key=_scenario_key(sc),
         )
@@ -194,6 +208,7 @@ class SceneGeometry:
             focus_x_m=_first_contact_x(sc),
             parts=parts, rim_columns=rim,
             wheel_offset_m=tuple(float(d) for d in vehicle.wheel_offset_m),
+            static_wheel_load_n=tuple(float(f) for f in vehicle.static_wheel_loads_n()),
             name=sc.name,
             scenario_key=_scenario_key(sc),
         )
@@ -265,6 +280,7 @@ class Scene:
         self.frames_logged = 0
         self.samples_logged = 0
         self._field_counter = 0  # snapshots seen, for frame_every
+        self._last_impact_s = -math.inf  # latest frame near an impact, carried across batches
         self._vehicle_ref: np.ndarray | None = None
         self._server_uri: str | None = None
         self._viewer: Viewer | None = None  # a spawned viewer stays open after close()
@@ -372,12 +388,33 @@ class Scene:
 
     # --- per frame ----------------------------------------------------------------------------
 
+    def _frames_to_keep(self, fr: Frames) -> np.ndarray:
+        """frame_every everywhere, calm_frame_every on top of it away from impacts. The margin
+        before an impact reaches back only within this batch (the sink batches 10 ms by default;
+        the force already departs from the static load while the flat comes round)."""
+        s, f = self.settings, len(fr)
+        index = self._field_counter + np.arange(f)
+        keep = index % s.frame_every == 0
+        static = np.asarray(self.geometry.static_wheel_load_n)
+        if s.calm_frame_every == 1 or static.size == 0:
+            return keep
+        deviates = (np.abs(fr.contact_normal_force_n - static) > s.impact_force_ratio * static).any(axis=1)
+        impacts = np.concatenate([[self._last_impact_s], fr.time_s[deviates]])
+        # Distance of every frame to the nearest impact frame (before or after it).
+        pos = np.searchsorted(impacts, fr.time_s)
+        before = impacts[np.clip(pos - 1, 0, impacts.size - 1)]
+        after = impacts[np.clip(pos, 0, impacts.size - 1)]
+        near = np.minimum(np.abs(fr.time_s - before), np.abs(after - fr.time_s)) <= s.impact_margin_s + 1e-12
+        if deviates.any():
+            self._last_impact_s = float(fr.time_s[deviates][-1])
+        return keep & (near | (index % (s.frame_every * s.calm_frame_every) == 0))
+
     def log_frames(self, fr: Frames) -> int:
         """Log whole-track snapshots as one batch per entity. Returns the number of frames logged."""
         f = len(fr)
         if f == 0:
             return 0
-        keep = (self._field_counter + np.arange(f)) % self.settings.frame_every == 0
+        keep = self._frames_to_keep(fr)
         self._field_counter += f
         if not keep.all():
             fr = fr.take(np.flatnonzero(keep))

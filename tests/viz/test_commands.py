@@ -183,3 +183,22 @@ def test_bad_paths_and_values_are_one_line(short_files, tmp_path, capsys, argv):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"railsim {argv[0]}: error: "), err
+
+
+def test_calm_frames_are_thinned_impacts_kept(short_files, tmp_path):
+    """--calm-every 10: 2 kHz around the impact, 200 Hz elsewhere."""
+    _, mcap, block, _ = short_files
+    rrd = tmp_path / "calm.rrd"
+    assert main(["view", str(mcap), "-o", str(rrd), "--calm-every", "10"]) == 0
+    verify(rrd)
+    t, _ = rrd_column(rrd, "/world/rail", "LineStrips3D:strips")
+    f = block.fields
+    margin = scene.SceneSettings().impact_margin_s
+    static = scene.SceneGeometry.from_simulation(short_files[3]).static_wheel_load_n[0]
+    hit = f.time_s[np.abs(f.contact_normal_force_n[:, 0] - static) > 0.1 * static]
+    assert hit.size > 0
+    near = f.time_s[(f.time_s >= hit[0] - margin - 1e-9) & (f.time_s <= hit[-1] + margin + 1e-9)]
+    assert np.isin(np.round(near, 6), np.round(t, 6)).all()  # every frame around the impact
+    calm = t[t < hit[0] - margin - 1e-9]
+    np.testing.assert_allclose(np.diff(calm), 10 / 2000.0, atol=1e-9)  # one in ten before it
+    assert len(t) < len(f) / 2
