@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Set up, then simulate the built-in default scenario (the paper's case) and write its summary.
+# The main job: set up, then run railsim-node on the built-in default scenario (the paper's case,
+# msgs_config/node_params.yaml), publishing on ROS 2 and recording every topic to
+# recordings/paper_2014-<UTC>.mcap; the node exits when the scenario's duration (0.12 s of sim
+# time) is done. Extra arguments are ROS arguments, e.g. -p real_time_factor:=0.0.
+# Offline, without ROS: .venv/bin/railsim simulate --summary recordings/summary.json
 set -euo pipefail
 cd "$(dirname "$0")/.."
-bash launch_scripts/setup.sh
-mkdir -p recordings
-exec .venv/bin/railsim simulate --summary recordings/summary.json "$@"
+exec bash launch_scripts/node.sh "$@"
