@@ -79,7 +79,8 @@ def in_process(args) -> None:
 
 def _node_once(rerun: str, args, tmp: Path) -> tuple[float, float]:
     node = Path(sys.executable).with_name("railsim-node")
-    env = dict(os.environ, ROS_DOMAIN_ID=str(os.getpid() % 100 + 1), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    # domain 101: outside the 1-100 the ROS tests draw from
+    env = dict(os.environ, ROS_DOMAIN_ID="101", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     # quoted: ROS reads a bare off as the boolean false
     params = {"dt_s": args.dt, "duration_s": args.duration, "field_rate_hz": args.field_rate,
               "record_path": "''", "real_time_factor": 0.0, "rerun": f"'{rerun}'", "rerun_path": str(tmp / "node.rrd")}

@@ -5,7 +5,6 @@ again; bad values end it with one line."""
 from __future__ import annotations
 
 import os
-import random
 import subprocess
 import sys
 import time
@@ -19,11 +18,13 @@ from railsim_node.viz import scene
 
 NODE = Path(sys.executable).with_name("railsim-node")
 FIELD_RATE_HZ, DURATION_S = 200.0, 0.2
+# Outside the 1-100 that the ROS and recording tests draw from (tests/ros), still a safe id on
+# Linux (its DDS ports stay below the ephemeral range), so their probes never see this node.
+DOMAIN_ID = 101
 
 
 def _node(tmp_path: Path, **params) -> subprocess.Popen:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.Random(os.getpid() ^ time.time_ns()).randrange(1, 102)),
-               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     env.pop("ROS_LOCALHOST_ONLY", None)
     base = {"dt_s": "1e-5", "duration_s": str(DURATION_S), "output_rate_hz": "2000.0",
             "field_rate_hz": str(FIELD_RATE_HZ), "record_path": "''", "real_time_factor": "0.0"}
