@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from viz_helpers import rrd_column, verify
+from viz_helpers import rrd_column, rrd_column_static, verify
 
 from railsim_node.sim import Simulation, load_scenario
 from railsim_node.sim.vehicle import build_vehicle
@@ -97,7 +97,7 @@ def test_bogie_and_car_body_over_their_wheels(scaled):
     ref = c[0, 2] + SCALE * bogie_u[0]
     np.testing.assert_allclose(c[:, 2], ref - SCALE * bogie_u, atol=SCALE * 1e-7)
     # The box spans both axles (1.85 m apart).
-    _, half = rrd_column_static(path, "/world/bogie_0", "Boxes3D:half_sizes")
+    half = rrd_column_static(path, "/world/bogie_0", "Boxes3D:half_sizes")
     assert half[0][0] > sim.scenario.train.axle_spacing_m / 2
     # Springs: wheel 0 carries axle-bogie and bogie-body, wheel 1 only axle-bogie.
     _, s0 = rrd_column(path, "/world/suspension_0", "LineStrips3D:strips")
@@ -109,17 +109,6 @@ def test_bogie_and_car_body_over_their_wheels(scaled):
     np.testing.assert_allclose(t1[:, 0], f.wheel_position_m[:, 1], atol=1e-6)
     rim = np.interp(f.time_s, block.time_s, block.vehicle_displacement_m[:, 1, 3])
     np.testing.assert_allclose(t1[:, 2], sim.wheels[1].radius_m - SCALE * rim, atol=SCALE * 1e-7)
-
-
-def rrd_column_static(path, entity, component):
-    from rerun.chunk import RrdReader
-
-    for chunk in RrdReader(str(path)).store().stream().to_chunks():
-        if chunk.entity_path == entity and chunk.is_static:
-            rb = chunk.to_record_batch()
-            if component in rb.schema.names:
-                return None, rb.column(component).to_pylist()[0]
-    raise KeyError((entity, component))
 
 
 def test_wagon_layout_has_two_bogies_and_one_body():
@@ -137,7 +126,7 @@ def test_wheel_outline_shows_the_flat(short_run):
     at the impact, and a quarter turn earlier it is at the front (the wheel rolls towards +x)."""
     path, block, sim = short_run
     k = scene.SceneSettings().scale
-    _, outline = rrd_column_static(path, "/world/wheel_0/outline", "LineStrips3D:strips")
+    outline = rrd_column_static(path, "/world/wheel_0/outline", "LineStrips3D:strips")
     pts = np.asarray(outline[0])
     r = np.hypot(pts[:, 0], pts[:, 2])
     phi = np.linspace(0.0, 2 * np.pi, pts.shape[0])  # body angle, 0 = straight down in the wheel frame

@@ -35,6 +35,18 @@ def rrd_column(path: Path, entity: str, component: str) -> tuple[np.ndarray, lis
     return t[order] * 1e-9, [values[i] for i in order]
 
 
+def rrd_column_static(path: Path, entity: str, component: str) -> list:
+    """The value of one component of one entity's static (logged once) data."""
+    from rerun.chunk import RrdReader
+
+    for chunk in RrdReader(str(path)).store().stream().to_chunks():
+        if chunk.entity_path == entity and chunk.is_static:
+            rb = chunk.to_record_batch()
+            if component in rb.schema.names:
+                return rb.column(component).to_pylist()[0]
+    raise KeyError((entity, component))
+
+
 def independent_messages(mcap: Path, topic: str):
     """(stamps, messages) decoded by mcap-ros2-support, not by our code."""
     from mcap_ros2.reader import read_ros2_messages
