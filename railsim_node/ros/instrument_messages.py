@@ -37,7 +37,7 @@ from ..instruments import InstrumentSet, instrumented_simulation, load_instrumen
 from ..instruments.config import InstrumentConfig
 from ..instruments.instrument_set import gauge_positions_m
 from ..sim import Scenario, Simulation
-from .messages import NS, MessageBuilder, _imu, _stamped, stamp_ns, time_msg
+from .messages import NS, MessageBuilder, stamp_ns, time_msg
 from .topics import QoS, TopicMap
 
 _STAMP_KEY = itemgetter(2)
@@ -83,6 +83,19 @@ def config_yaml(iset: InstrumentSet) -> str:
                            "edge_margin_m": cfg.detector.edge_margin_m, "instruments": items}, sort_keys=False)
 
 
+def _framed(cls, frame_id: str):
+    m = cls()
+    m.header.frame_id = frame_id
+    return m
+
+
+def _imu_template(frame_id: str) -> Imu:
+    m = _framed(Imu, frame_id)
+    m.orientation_covariance[0] = -1.0  # not provided (REP 145): only linear_acceleration.z
+    m.angular_velocity_covariance[0] = -1.0
+    return m
+
+
 class StampedCdr:
     """Serialized messages of one fixed-layout stamped type in bulk: rclpy serializes one
     template (so the layout is rclpy's own), then numpy writes each message's stamp and float64
@@ -92,15 +105,18 @@ class StampedCdr:
 
     _SEC, _NSEC = 0x1A2B3C4D, 0x2B3C4D5E  # markers to find the stamp in the template
 
-    def __init__(self, template, fields: tuple[str, ...]):
-        """template: a message with header.frame_id set; fields: dotted float64 field paths."""
+    def __init__(self, type_name: str, template, fields: tuple[str, ...]):
+        """template: a message of type_name with header.frame_id set; fields: dotted float64
+        field paths."""
         from rclpy.serialization import serialize_message
+
+        from ..recording.cdr import wire_bytes
         template.header.stamp = Time(sec=self._SEC, nanosec=self._NSEC)
         markers = [1.0e-300 * (i + 3) for i in range(len(fields))]
         for path, value in zip(fields, markers):
             obj, name = _owner(template, path)
             setattr(obj, name, value)
-        raw = bytes(serialize_message(template))
+        raw = wire_bytes(type_name, serialize_message(template))  # padding zeroed, cut to the content
         self._sec = raw.index(np.int32(self._SEC).tobytes())
         self._nsec = raw.index(np.uint32(self._NSEC).tobytes())
         self._offsets = [raw.index(np.float64(v).tobytes()) for v in markers]
@@ -145,9 +161,11 @@ class InstrumentMessages:
         self._config_topic, self._detector_topic = f"{prefix}/config", f"{prefix}/detector"
         self._qos = {t: (_LATCHED if t == self._config_topic else data_qos) for t in self._types}
         self._config_text = config_yaml(iset)
-        self._wrench = StampedCdr(_stamped(WrenchStamped, frame_id, Time()), ("wrench.force.z",))
-        self._vector = StampedCdr(_stamped(Vector3Stamped, frame_id, Time()), ("vector.x", "vector.y", "vector.z"))
-        self._imu = StampedCdr(_imu(frame_id, Time(), 0.0), ("linear_acceleration.z",))
+        self._wrench = StampedCdr("geometry_msgs/msg/WrenchStamped", _framed(WrenchStamped, frame_id),
+                                  ("wrench.force.z",))
+        self._vector = StampedCdr("geometry_msgs/msg/Vector3Stamped", _framed(Vector3Stamped, frame_id),
+                                  ("vector.x", "vector.y", "vector.z"))
+        self._imu = StampedCdr("sensor_msgs/msg/Imu", _imu_template(frame_id), ("linear_acceleration.z",))
         self.reset()
 
     def topic_types(self) -> dict[str, str]:
@@ -237,6 +255,26 @@ class CombinedBuilder:
         out = self.core.messages(block) + self.instruments.messages(block)
         out.sort(key=_STAMP_KEY)
         return out
+
+    def serialized(self, block) -> list[tuple[str, bytes, int]]:
+        """messages(block) as exact wire bytes (call one of the two per block, not both: each
+        advances the instruments)."""
+        if hasattr(self.core, "serialized"):
+            core = self.core.serialized(block)
+        else:
+            core = _serialize_all(self.core.topic_types(), self.core.messages(block))
+        inst = _serialize_all(self.instruments.topic_types(), self.instruments.messages(block))
+        out = core + inst
+        out.sort(key=_STAMP_KEY)
+        return out
+
+
+def _serialize_all(types: dict[str, str], msgs) -> list[tuple[str, bytes, int]]:
+    """Objects serialized and cut to wire bytes; bytes (the bulk-encoded streams) kept."""
+    from rclpy.serialization import serialize_message
+
+    from ..recording.cdr import wire_bytes
+    return [(t, m if isinstance(m, bytes) else wire_bytes(types[t], serialize_message(m)), s) for t, m, s in msgs]
 
 
 def recording_builder(sim: Simulation, iset: InstrumentSet, topic_map: TopicMap | None = None) -> CombinedBuilder:
