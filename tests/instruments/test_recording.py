@@ -80,3 +80,21 @@ def test_bad_instrument_values_are_one_line(capsys):
                  "--instruments", str(DEFAULT_INSTRUMENTS_FILE)]) == 2
     err = capsys.readouterr().err.strip()
     assert err.count("\n") == 0 and "instruments.crib_1.rate_hz: 50000 Hz does not divide the probe rate" in err
+
+
+def test_bulk_encoding_is_rclpy_serialization():
+    from builtin_interfaces.msg import Time
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import Imu
+
+    from railsim_node.recording.cdr import wire_bytes
+    from railsim_node.ros.instrument_messages import StampedCdr, _imu_template
+
+    enc = StampedCdr("sensor_msgs/msg/Imu", _imu_template("world"), ("linear_acceleration.z",))
+    stamps = np.array([20_000, 1_000_000_040_000, 3 * 10**9 + 7])
+    values = np.array([[1.5], [-2.25e3], [0.0]])
+    for data, s, v in zip(enc.encode(stamps, values), stamps.tolist(), values[:, 0].tolist()):
+        m = _imu_template("world")
+        m.header.stamp = Time(sec=s // 10**9, nanosec=s % 10**9)
+        m.linear_acceleration.z = v
+        assert isinstance(m, Imu) and data == wire_bytes("sensor_msgs/msg/Imu", serialize_message(m))
