@@ -37,3 +37,4 @@ railsim_node:
     rerun_url: ""
     rerun_bind: "127.0.0.1:9876"      # where spawn's viewer / serve's gRPC server listen
     rerun_scale: 50.0                 # exaggeration of vertical displacements in the 3D scene
+    rerun_calm_every: 1               # away from impacts log every n-th snapshot (1 = all)

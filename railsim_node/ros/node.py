@@ -236,7 +236,8 @@ class RailsimNode(Node):
             path = self._recorder.paths[0].with_suffix(".rrd")
         bind, port = parse_bind(self._p("rerun_bind"))
         self._rerun = RerunSink.for_mode(mode, self.sim, path=path, url=self._p("rerun_url") or None,
-                                         bind=bind, port=port, scale=float(self._p("rerun_scale")))
+                                         bind=bind, port=port, scale=float(self._p("rerun_scale")),
+                                         calm_frame_every=int(self._p("rerun_calm_every")))
 
     def close_sinks(self) -> None:
         for sink in (self._recorder, self._rerun):

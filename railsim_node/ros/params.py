@@ -40,7 +40,7 @@ REBUILD = set(SCENARIO_KEYS) - {"duration_s"}
 STARTUP_ONLY = {"scenario_file", "scenario_set", "topic_map", "instruments_file", "record_path", "record_topics",
                 "record_compression", "record_split_size_mb", "record_split_duration_s",
                 "record_flush_interval_s", "rerun", "rerun_path", "rerun_url", "rerun_bind",
-                "rerun_scale"}
+                "rerun_scale", "rerun_calm_every"}
 
 DEFAULT_RECORD_PATH = "recordings/{scenario}-{utc}.mcap"
 
@@ -84,6 +84,8 @@ NODE_SETTINGS = [
                                                "server listen (0.0.0.0:9876 = every interface)"),
     NodeSetting("rerun_scale", 50.0, "exaggeration of vertical displacements and wheel out-of-roundness in the "
                                      "rerun scene", (0.1, 1e4)),
+    NodeSetting("rerun_calm_every", 1, "rerun scene: away from impacts log only every n-th track snapshot "
+                                       "(1 = all; within 5 ms of an impact always all)"),
 ]
 
 

@@ -101,14 +101,21 @@ class RerunSink:
     def for_mode(cls, mode, sim, path: str | Path | None = None, url: str | None = None, *,
                  port: int = 9876, bind: str = "127.0.0.1", recordings_dir: str | Path = "recordings",
                  settings: SceneSettings | None = None, scale: float | None = None,
-                 min_batch_frames: int = 20) -> "RerunSink | None":
+                 calm_frame_every: int | None = None, min_batch_frames: int = 20) -> "RerunSink | None":
         """The node's `rerun` parameter: see the module docstring. Returns None for "off". A bad
         mode, an address a server cannot listen on, or a viewer that will not start: ValueError."""
         modes = parse_modes(mode)
         if not modes:
             return None
-        if scale is not None:  # the node's rerun_scale
-            settings = dataclasses.replace(settings or SceneSettings(), scale=scale)
+        settings = settings or SceneSettings()
+        # The node's rerun_scale and rerun_calm_every; errors name the node parameter.
+        for param, field, value in (("rerun_scale", "scale", scale),
+                                    ("rerun_calm_every", "calm_frame_every", calm_frame_every)):
+            if value is not None:
+                try:
+                    settings = dataclasses.replace(settings, **{field: value})
+                except ValueError as exc:
+                    raise ValueError(f"{param}: {str(exc).partition(': ')[2]}") from None
         if {"spawn", "serve"} <= modes:
             raise ValueError(f"rerun: {mode!r}: the spawned viewer already serves gRPC on {bind}:{port} "
                              f"(other viewers connect there); use spawn or serve, not both")

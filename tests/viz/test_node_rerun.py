@@ -75,7 +75,8 @@ def test_node_saves_and_serves_at_once(tmp_path):
 
 
 @pytest.mark.parametrize("param, value, words", [("rerun", "screen", "allowed: off, save, spawn"),
-                                                 ("rerun_bind", "localhost", "HOST:PORT")])
+                                                 ("rerun_bind", "localhost", "HOST:PORT"),
+                                                 ("rerun_calm_every", "0", "at least 1")])
 def test_bad_rerun_values_end_the_node_with_one_line(tmp_path, param, value, words):
     proc = _node(tmp_path, **{"rerun": "save", param: value})
     out = proc.communicate(timeout=60)[0]

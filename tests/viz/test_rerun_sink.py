@@ -90,7 +90,10 @@ def test_modes_parse_and_save(short_scenario, tmp_path):
     assert RerunSink.for_mode("off", sim) is None
     with pytest.raises(ValueError, match="spawn or serve, not both"):
         RerunSink.for_mode("spawn,serve", sim)
-    sink = RerunSink.for_mode("save", sim, recordings_dir=tmp_path / "recordings")
+    with pytest.raises(ValueError, match="rerun_scale: -1"):
+        RerunSink.for_mode("save", sim, scale=-1.0)
+    sink = RerunSink.for_mode("save", sim, recordings_dir=tmp_path / "recordings", scale=20.0, calm_frame_every=5)
+    assert (sink.scene.settings.scale, sink.scene.settings.calm_frame_every) == (20.0, 5)
     block = sim.step(500)
     sink.write(block)
     sink.close()
