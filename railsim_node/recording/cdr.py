@@ -234,3 +234,56 @@ def serializer(type_name: str):
     def serialize(msg) -> bytes:
         return wire_bytes(type_name, serialize_message(msg))
     return serialize
+
+
+class TemplateEncoder:
+    """Wire bytes of many messages of one fixed layout (stamped type, fixed frame_id, fixed
+    names and array lengths) in bulk: the template message is serialized once by rclpy, numpy
+    writes each message's stamp and float64 fields into copies of it. About 1 us a message
+    instead of ~50 us for setting fields, serializing and cutting one by one.
+
+    `fields`: float64 field paths into the template, e.g. "wrench.force.z" or "position[2]"
+    (the template must hold arrays of the final length). `encode(stamps_ns, values)` takes
+    stamps (n,) and values (n, len(fields))."""
+
+    _SEC, _NSEC = 0x1A2B3C4D, 0x2B3C4D5E  # markers that find the stamp in the serialized template
+
+    def __init__(self, type_name: str, template, fields: tuple[str, ...] | list[str]):
+        import numpy as np
+        from builtin_interfaces.msg import Time
+        from rclpy.serialization import serialize_message
+        template.header.stamp = Time(sec=self._SEC, nanosec=self._NSEC)
+        markers = [1.0e-300 * (i + 3) for i in range(len(fields))]  # distinct, never real values
+        for path, value in zip(fields, markers):
+            _set_path(template, path, value)
+        raw = wire_bytes(type_name, serialize_message(template))  # the layout only depends on the
+        # template's strings and sequence lengths, which every encoded message shares
+        self._sec = raw.index(np.int32(self._SEC).tobytes())
+        self._nsec = raw.index(np.uint32(self._NSEC).tobytes())
+        self._offsets = [raw.index(np.float64(v).tobytes()) for v in markers]
+        self._template = np.frombuffer(raw, dtype=np.uint8)
+        self._np = np
+
+    def encode(self, stamps_ns, values) -> list[bytes]:
+        np = self._np
+        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
+        n = stamps_ns.size
+        buf = np.tile(self._template, (n, 1))
+        buf[:, self._sec:self._sec + 4] = (stamps_ns // 1_000_000_000).astype("<i4").view(np.uint8).reshape(n, 4)
+        buf[:, self._nsec:self._nsec + 4] = (stamps_ns % 1_000_000_000).astype("<u4").view(np.uint8).reshape(n, 4)
+        v = np.ascontiguousarray(values, dtype="<f8").reshape(n, len(self._offsets))
+        for j, off in enumerate(self._offsets):
+            buf[:, off:off + 8] = v[:, j:j + 1].view(np.uint8)
+        return [row.tobytes() for row in buf]
+
+
+def _set_path(msg, path: str, value: float) -> None:
+    *owners, last = path.split(".")
+    for part in owners:
+        msg = getattr(msg, part)
+    name, _, index = last.partition("[")
+    if index:
+        getattr(msg, name)[int(index.rstrip("]"))] = value
+    else:
+        setattr(msg, name, value)
+

@@ -30,11 +30,12 @@ class McapSink:
     def __init__(self, path: str | Path, sim: Simulation, *, topic_map=None, builder=None, **recorder_options):
         """builder: a MessageBuilder-like object to record instead of the core's own (e.g. the one
         with the wayside instruments, railsim_node.ros.instrument_messages.build_simulation)."""
-        from ..ros.messages import MessageBuilder, clock_message
+        from ..ros.messages import MessageBuilder, clock_message, wire_messages
         from ..ros.topics import load_topic_map
 
         self.sim = sim
         self._clock_message = clock_message
+        self._wire_messages = wire_messages
         self.builder = builder if builder is not None else MessageBuilder(
             sim, topic_map if topic_map is not None else load_topic_map())
         skipped = set(self.builder.topic_of("diagnostics"))  # the node's own: not written offline
@@ -54,8 +55,8 @@ class McapSink:
 
     def write(self, block) -> None:
         rec = self.recorder
-        for topic, msg, stamp in self.builder.messages(block):
-            rec.write(topic, msg, stamp)
+        for topic, data, stamp in self._wire_messages(self.builder, block):
+            rec.write_wire(topic, data, stamp)
         if self._clock_topic is not None and len(block):
             t_ns = int(round(self.sim.time_s * 1e9))
             rec.write(self._clock_topic, self._clock_message(t_ns), t_ns)

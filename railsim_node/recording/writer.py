@@ -208,11 +208,10 @@ class Recorder:
         rec.close()                                     # idempotent; also on SIGINT/SIGTERM paths
 
     - ``write`` takes a ROS message (serialized here with ``rclpy.serialization.serialize_message``,
-      cut to the exact wire bytes, see `cdr.py`) or wire ``bytes``, written as given. Cheaper for
-      the node: ``data = rec.serialize(topic, msg)``, ``publisher.publish(data)``, ``rec.write(topic,
-      data, t_ns)`` (one serialization; note that raw `serialize_message` output is NOT what the
-      wire carries: it has trailing and uninitialised padding bytes; ``rec.serialize(topic, raw)``
-      cuts it). ``t_ns`` is the sim-time stamp:
+      cut to the exact wire bytes, see `cdr.py`) or CDR ``bytes`` (cut the same way: raw
+      `serialize_message` output is NOT what the wire carries, it has trailing and uninitialised
+      padding bytes). Cheaper for the node: ``data = rec.serialize(topic, msg)`` (or
+      MessageBuilder.serialized), ``publisher.publish(data)``, ``rec.write_wire(topic, data, t_ns)``. ``t_ns`` is the sim-time stamp:
       it becomes log_time and publish_time. Topics outside ``topics`` (if given) are skipped;
       topics not in ``topic_types`` raise `RecordingError`.
     - Crash safety: a chunk is finished and handed to the OS every ``flush_interval_s`` of sim time
@@ -294,11 +293,15 @@ class Recorder:
         return fn(msg)
 
     def write(self, topic: str, msg, t_ns: int) -> None:
-        """Record a message object (serialized here) or bytes, written as given: pass the wire
-        bytes `serialize` returns (cutting them again would cost as much as serializing)."""
+        """Record a message object or CDR bytes (both made exact wire bytes by `serialize`)."""
+        if topic in self.topic_types:
+            self.write_wire(topic, self.serialize(topic, msg), t_ns)
+
+    def write_wire(self, topic: str, data: bytes, t_ns: int) -> None:
+        """Record bytes that already are exact wire bytes (from `serialize` or
+        MessageBuilder.serialized), as given: cutting them again costs as much as serializing."""
         if topic not in self.topic_types:
             return
-        data = bytes(msg) if isinstance(msg, (bytes, bytearray, memoryview)) else self.serialize(topic, msg)
         t_ns = int(t_ns)
         with self._lock:
             bag = self._bag

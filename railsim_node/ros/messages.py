@@ -4,8 +4,9 @@
     for topic, msg, stamp_ns in builder.messages(block):   # sorted by stamp (sim time, ns)
         ...                                                # publish, or serialize_message(msg)
 
-The node publishes exactly these objects and the recorder (railsim_node.recording) serializes
-exactly these objects, so a recording holds the bytes a subscriber receives. /clock and
+`builder.serialized(block)` gives the same messages as exact wire bytes (the per-sample topics
+encoded in bulk from templates, recording/cdr.py); the node publishes and records those bytes and
+`railsim simulate --mcap` records them, so a recording holds the bytes a subscriber receives. /clock and
 /diagnostics are not built here: `clock_message(t_ns)` and the node do those.
 
 Conventions (docs/ros.md, msgs_config/topics.yaml): the core's vertical values are positive
@@ -73,27 +74,75 @@ def _stamped(cls, frame: str, stamp: Time):
     return m
 
 
+def _template(cls, setup=None):
+    """A factory frame -> a fresh message of cls with frame_id (and `setup`'s fixed parts)."""
+    def make(frame: str):
+        m = cls()
+        m.header.frame_id = frame
+        if setup is not None:
+            setup(m)
+        return m
+    return make
+
+
+def _imu_setup(m: Imu) -> None:
+    m.orientation_covariance[0] = -1.0  # no orientation estimate (REP 145)
+    m.angular_velocity_covariance[0] = -1.0  # nor angular velocity: only linear_acceleration.z
+
+
 def _imu(frame: str, stamp: Time, accel_up: float) -> Imu:
+    """One Imu carrying a vertical acceleration (also used by ros/instrument_messages.py)."""
     m = _stamped(Imu, frame, stamp)
-    m.orientation_covariance[0] = -1.0
-    m.angular_velocity_covariance[0] = -1.0
+    _imu_setup(m)
     m.linear_acceleration.z = accel_up
     return m
 
 
-def _vector_emitter(topics: list[str], x: np.ndarray, y: np.ndarray, z: np.ndarray):
-    """Vector3Stamped per wheel: vector = (x[i, w], y[i, w], z[i, w])."""
-    xs, ys, zs = x.tolist(), y.tolist(), z.tolist()
+def _joint_template(names: list[str], velocity: bool):
+    def setup(m: JointState) -> None:
+        m.name = list(names)
+        m.position = array.array("d", bytes(8 * len(names)))
+        if velocity:
+            m.velocity = array.array("d", bytes(8 * len(names)))
+    return _template(JointState, setup)
 
-    def emit(i, frame, stamp, s, out):
-        for w, topic in enumerate(topics):
-            m = _stamped(Vector3Stamped, frame, stamp)
-            v = m.vector
-            v.x = xs[i][w]
-            v.y = ys[i][w]
-            v.z = zs[i][w]
-            out.append((topic, m, s))
-    return emit
+
+_IMU = (_template(Imu, _imu_setup), ("linear_acceleration.z",))
+_VECTOR = (_template(Vector3Stamped), ("vector.x", "vector.y", "vector.z"))
+
+
+def _setter(path: str):
+    """A function (msg, value) setting the float64 field at path ("a.b.c" or "a[i]")."""
+    *owners, last = path.split(".")
+    name, _, index = last.partition("[")
+
+    def owner(m):
+        for part in owners:
+            m = getattr(m, part)
+        return m
+    if index:
+        k = int(index.rstrip("]"))
+
+        def set_item(m, v):
+            getattr(owner(m), name)[k] = v
+        return set_item
+
+    def set_attr(m, v):
+        setattr(owner(m), name, v)
+    return set_attr
+
+
+def wire_messages(builder, block) -> list[tuple[str, bytes, int]]:
+    """(topic, exact wire bytes, stamp ns) of a block, sorted by stamp, from a MessageBuilder
+    (its bulk `serialized`) or a builder with only `messages` (objects or CDR bytes, serialized
+    and cut one by one), e.g. railsim_node.ros.instrument_messages'."""
+    if hasattr(builder, "serialized"):
+        return builder.serialized(block)
+    from rclpy.serialization import serialize_message
+    from ..recording.cdr import wire_bytes
+    types = builder.topic_types()
+    return [(t, wire_bytes(types[t], m if isinstance(m, (bytes, bytearray)) else serialize_message(m)), s)
+            for t, m, s in builder.messages(block)]
 
 
 class MessageBuilder:
@@ -117,6 +166,7 @@ class MessageBuilder:
         self._radius = float(sim.scenario.wheel.radius_m)
         self._topics: dict[str, tuple[str, TopicSpec]] = {}  # topic -> (type, spec)
         self._expanded: dict[str, list[str]] = {}
+        self._encoders: dict = {}  # topic -> cdr.TemplateEncoder, made on first use
         for spec in topic_map.enabled():
             names = self._expand(spec)
             self._expanded[spec.key] = names
@@ -177,52 +227,100 @@ class MessageBuilder:
         out.sort(key=_STAMP_KEY)
         return out
 
+    def serialized(self, block: SampleBlock) -> list[tuple[str, bytes, int]]:
+        """What `messages(block)` gives, in the same order, as exact wire bytes (what a
+        subscriber in another process receives; recording/cdr.py): the per-sample topics
+        encoded in bulk from templates, the rest serialized one by one."""
+        from rclpy.serialization import serialize_message
+        from ..recording.cdr import wire_bytes
+        types = self.topic_types()
+        out: list[tuple[str, bytes, int]] = []
+        if self._scenario_pending:
+            topic = self._expanded["scenario"][0]
+            out.append((topic, wire_bytes(types[topic], serialize_message(self.scenario_message())),
+                        self._scenario_stamp_ns))
+            self._scenario_pending = False
+        if len(block):
+            self._serialized_samples(block, out)
+        fields = block.fields
+        if len(fields):
+            objects: list = []
+            self._fields(fields, objects)
+            out += [(t, wire_bytes(types[t], serialize_message(m)), s) for t, m, s in objects]
+        out.sort(key=_STAMP_KEY)
+        return out
+
     def _selected(self, t_s: np.ndarray, rate_hz: float, decimation: int) -> np.ndarray:
         if decimation == 1:
             return np.arange(t_s.size)
         idx = np.rint(t_s * rate_hz).astype(np.int64)
         return np.flatnonzero(idx % decimation == 0)
 
-    def _samples(self, b: SampleBlock, out: list) -> None:
-        frame = self.frame_id
-        ex = self._expanded
-        stamps = np.rint(b.time_s * NS).astype(np.int64)
-        secs = (stamps // NS).tolist()
-        nsecs = (stamps % NS).tolist()
-        stamps_l = stamps.tolist()
+    def _sample_jobs(self, b: SampleBlock):
+        """Per enabled samples key, in topic-map order: (selected sample indices, its topics,
+        (type, template factory, float64 field paths), values (samples, topics, fields))."""
         rate = self.sim.output_rate_hz
-        jobs = []  # (selected sample indices, emitter)
         for spec in self.topic_map.enabled("samples"):
             sel = self._selected(b.time_s, rate, spec.decimation)
             if sel.size:
-                jobs.append((set(sel.tolist()) if spec.decimation > 1 else None, self._emitter(spec.key, b, ex[spec.key])))
-        for i in range(stamps.size):
-            s = stamps_l[i]
-            for sel, emit in jobs:
-                if sel is None or i in sel:
-                    emit(i, frame, Time(sec=secs[i], nanosec=nsecs[i]), s, out)
+                layout, values = self._columns(spec.key, b)
+                yield sel, self._expanded[spec.key], (spec.type, *layout), values
 
-    def _emitter(self, key: str, b: SampleBlock, topics: list[str]):
-        """A function (i, frame, stamp, stamp_ns, out) appending the messages of sample i."""
+    def _samples(self, b: SampleBlock, out: list) -> None:
+        frame = self.frame_id
+        stamps = np.rint(b.time_s * NS).astype(np.int64).tolist()
+        per_sample = [[] for _ in stamps]
+        for sel, topics, (_type, template, paths), values in self._sample_jobs(b):
+            setters = [_setter(p) for p in paths]
+            vals = values.tolist()
+            for i in sel.tolist():
+                s = stamps[i]
+                stamp = time_msg(s)
+                for j, topic in enumerate(topics):
+                    m = template(frame)
+                    m.header.stamp = stamp
+                    for set_field, v in zip(setters, vals[i][j]):
+                        set_field(m, v)
+                    per_sample[i].append((topic, m, s))
+        for entries in per_sample:
+            out += entries
+
+    def _serialized_samples(self, b: SampleBlock, out: list) -> None:
+        """As _samples, with the exact wire bytes (cdr.TemplateEncoder) instead of objects."""
+        stamps_np = np.rint(b.time_s * NS).astype(np.int64)
+        stamps = stamps_np.tolist()
+        per_sample = [[] for _ in stamps]
+        for sel, topics, layout, values in self._sample_jobs(b):
+            sel_l = sel.tolist()
+            for j, topic in enumerate(topics):
+                datas = self._encoder(topic, layout).encode(stamps_np[sel], values[sel, j, :])
+                for i, data in zip(sel_l, datas):
+                    per_sample[i].append((topic, data, stamps[i]))
+        for entries in per_sample:
+            out += entries
+
+    def _encoder(self, topic: str, layout):
+        enc = self._encoders.get(topic)
+        if enc is None:
+            from ..recording.cdr import TemplateEncoder
+            type_name, template, paths = layout
+            enc = self._encoders[topic] = TemplateEncoder(type_name, template(self.frame_id), paths)
+        return enc
+
+    def _columns(self, key: str, b: SampleBlock):
+        """((template factory frame -> message, float64 field paths), values (samples, topics, fields))
+        of one samples key: the one place where core arrays meet message fields."""
         if key == "contact_force":
-            fn, ft = b.contact_normal_force_n.tolist(), b.contact_tangential_force_n.tolist()
-
-            def emit(i, frame, stamp, s, out):
-                for w, topic in enumerate(topics):
-                    m = _stamped(WrenchStamped, frame, stamp)
-                    f = m.wrench.force
-                    f.z = fn[i][w]
-                    f.x = ft[i][w]
-                    out.append((topic, m, s))
-            return emit
+            return (_template(WrenchStamped), ("wrench.force.z", "wrench.force.x")), \
+                np.stack([b.contact_normal_force_n, b.contact_tangential_force_n], axis=2)
         if key == "penetration":
-            return _vector_emitter(topics, b.penetration_m, b.contact_length_m, np.zeros_like(b.penetration_m))
+            return _VECTOR, np.stack([b.penetration_m, b.contact_length_m, np.zeros_like(b.penetration_m)], axis=2)
         if key == "rail_under_wheel":
-            return _vector_emitter(topics, -b.rail_deflection_m, -b.rail_velocity_m_s, -b.rail_acceleration_m_s2)
+            return _VECTOR, -np.stack([b.rail_deflection_m, b.rail_velocity_m_s, b.rail_acceleration_m_s2], axis=2)
         if key == "joint_states":
             cols = [c for _, c in self._chain]
-            n = len(cols)
-            pos = np.empty((len(b), self.sim.n_wheels, 2 + n))
+            k = 2 + len(cols)
+            pos = np.empty((len(b), self.sim.n_wheels, k))
             vel = np.empty_like(pos)
             pos[:, :, 0] = b.wheel_position_m
             pos[:, :, 1] = b.wheel_angle_rad
@@ -230,48 +328,18 @@ class MessageBuilder:
             vel[:, :, 0] = self._speed
             vel[:, :, 1] = b.wheel_spin_rad_s
             vel[:, :, 2:] = -b.vehicle_velocity_m_s[:, :, cols]
-            names = self._joint_names
-
-            def emit(i, frame, stamp, s, out):
-                for w, topic in enumerate(topics):
-                    m = _stamped(JointState, frame, stamp)
-                    m.name = list(names)
-                    m.position = array.array("d", pos[i, w].tobytes())
-                    m.velocity = array.array("d", vel[i, w].tobytes())
-                    out.append((topic, m, s))
-            return emit
+            paths = tuple(f"position[{c}]" for c in range(k)) + tuple(f"velocity[{c}]" for c in range(k))
+            return (_joint_template(self._joint_names, velocity=True), paths), np.concatenate([pos, vel], axis=2)
         if key == "wheelset_imu":
-            acc = (-b.vehicle_acceleration_m_s2[:, :, self._wheelset_col]).tolist()
-
-            def emit(i, frame, stamp, s, out):
-                for w, topic in enumerate(topics):
-                    out.append((topic, _imu(frame, stamp, acc[i][w]), s))
-            return emit
+            return _IMU, -b.vehicle_acceleration_m_s2[:, :, self._wheelset_col, None]
         if key == "sleeper_imu":
-            acc = (-b.sleeper_acceleration_m_s2).tolist()
-
-            def emit(i, frame, stamp, s, out):
-                for j, topic in enumerate(topics):
-                    out.append((topic, _imu(frame, stamp, acc[i][j]), s))
-            return emit
-        if key == "soil_imu":
-            acc = (-b.soil_acceleration_m_s2).reshape(len(b), -1).tolist()  # (k, sleeper*3 + layer)
-
-            def emit(i, frame, stamp, s, out):
-                for j, topic in enumerate(topics):
-                    out.append((topic, _imu(frame, stamp, acc[i][j]), s))
-            return emit
+            return _IMU, -b.sleeper_acceleration_m_s2[:, :, None]
+        if key == "soil_imu":  # topics (sleeper, layer) in sleeper-major order
+            return _IMU, -b.soil_acceleration_m_s2.reshape(len(b), -1, 1)
         if key == "sleeper_states":
-            both = np.concatenate([-b.sleeper_displacement_m[:, :, None], -b.soil_displacement_m], axis=2)
+            both = -np.concatenate([b.sleeper_displacement_m[:, :, None], b.soil_displacement_m], axis=2)
             names = ["sleeper"] + [f"soil_{layer}" for layer in range(1, SOIL_LAYERS + 1)]
-
-            def emit(i, frame, stamp, s, out):
-                for j, topic in enumerate(topics):
-                    m = _stamped(JointState, frame, stamp)
-                    m.name = list(names)
-                    m.position = array.array("d", both[i, j].tobytes())
-                    out.append((topic, m, s))
-            return emit
+            return (_joint_template(names, velocity=False), tuple(f"position[{c}]" for c in range(1 + SOIL_LAYERS))), both
         raise ValueError(f"topics.{key}: not a samples topic")
 
     def _fields(self, f, out: list) -> None:

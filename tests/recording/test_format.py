@@ -166,3 +166,17 @@ def test_wire_bytes_are_what_another_process_receives(ros, ros_env):
         proc.wait()
     for topic, msg in firsts.items():
         assert got[topic][0][0] == wire_bytes(types[topic], serialize_message(msg)), topic
+
+
+def test_bulk_serialized_equals_one_by_one():
+    """MessageBuilder.serialized (per-sample topics from cdr.TemplateEncoder) == its messages
+    serialized and cut one by one: same topics, stamps, order and bytes."""
+    from rclpy.serialization import serialize_message
+    sim, builder = _builder()
+    _, twin = _builder()
+    types = builder.topic_types()
+    for n in (10, 4990):  # one sample (10 kHz, dt 1e-5); then fields and the markers at 0.05 s
+        block = sim.step(n)
+        one_by_one = [(t, wire_bytes(types[t], serialize_message(m)), s) for t, m, s in builder.messages(block)]
+        assert "/railsim/markers" in {t for t, _, _ in one_by_one} or n == 10
+        assert twin.serialized(block) == one_by_one  # the twin converts the same blocks
