@@ -74,10 +74,9 @@ def test_node_saves_and_serves_at_once(tmp_path):
     np.testing.assert_allclose(z_live, z_rebuilt * 20 / scene.SceneSettings().scale, atol=1e-6)
 
 
-@pytest.mark.parametrize("param, value, words", [("rerun", "screen", "allowed: off, save, spawn"),
-                                                 ("rerun_bind", "localhost", "HOST:PORT"),
-                                                 ("rerun_calm_every", "0", "at least 1")])
+@pytest.mark.parametrize("param, value, words", [("rerun_calm_every", "0", "at least 1")])
 def test_bad_rerun_values_end_the_node_with_one_line(tmp_path, param, value, words):
+    """One node start (each costs seconds); the other values' messages: test_rerun_sink.py."""
     proc = _node(tmp_path, **{"rerun": "save", param: value})
     out = proc.communicate(timeout=60)[0]
     assert proc.returncode != 0

@@ -8,7 +8,7 @@ from viz_helpers import listening_hosts, rrd_column, verify
 
 from railsim_node.sim import Simulation
 from railsim_node.viz import scene
-from railsim_node.viz.rerun_sink import RerunSink, parse_modes
+from railsim_node.viz.rerun_sink import RerunSink, parse_bind, parse_modes
 
 FRAME_ENTITIES = ["/world/rail", "/world/sleepers", "/world/soil/layer_1", "/world/soil/layer_2",
                   "/world/soil/layer_3", "/world/wheel_0", "/world/contact_0", "/world/force_0",
@@ -92,6 +92,13 @@ def test_modes_parse_and_save(short_scenario, tmp_path):
         RerunSink.for_mode("spawn,serve", sim)
     with pytest.raises(ValueError, match="rerun_scale: -1"):
         RerunSink.for_mode("save", sim, scale=-1.0)
+    with pytest.raises(ValueError, match="rerun_calm_every: 0 must be at least 1"):
+        RerunSink.for_mode("save", sim, calm_frame_every=0)
+    assert parse_bind("127.0.0.1:9876") == ("127.0.0.1", 9876)
+    assert parse_bind("[::1]:9000") == ("::1", 9000)
+    for bad in ("localhost", "127.0.0.1:0", "127.0.0.1:99999", ":9876", "host:port"):
+        with pytest.raises(ValueError, match="rerun_bind: .* is not HOST:PORT"):
+            parse_bind(bad)
     sink = RerunSink.for_mode("save", sim, recordings_dir=tmp_path / "recordings", scale=20.0, calm_frame_every=5)
     assert (sink.scene.settings.scale, sink.scene.settings.calm_frame_every) == (20.0, 5)
     block = sim.step(500)
