@@ -20,6 +20,8 @@ track:
   reduction: craig_bampton              # open: bays away from the wheel reduced (none = full FE everywhere)
   full_bays: 2                          # full-FE bays on each side of the wheel's bay
   bay_modes: 2                          # fixed-interface modes kept per reduced bay
+  end_layer_bays: 3                     # open: damped rail bays at each window end (absorb the shift's disturbance)
+  end_layer_damping_s: 1.0e-5           # open: beta of C = beta K in those bays (zeta = 1 at 32 kHz, 0.03 at 1 kHz)
   sleeper_mass_kg: 265.0                # m_sl
   pad:
     stiffness_n_m: 140.0e6              # k_pad

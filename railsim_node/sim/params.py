@@ -153,6 +153,8 @@ class TrackParams(_Validated):
     reduction: Literal["none", "craig_bampton"] = "craig_bampton"
     full_bays: int = num(2, 1, 1000, doc="bays kept as full FE on each side of a wheel's bay")
     bay_modes: int = num(2, 1, 200, doc="fixed-interface modes per reduced bay")
+    end_layer_bays: int = num(3, 0, 1000, doc="bays at each window end with rail damping C = beta K")
+    end_layer_damping_s: float = num(1e-5, 0.0, 1e-3, doc="beta of the end layers' rail damping")
     sleeper_mass_kg: float = num(265.0, 1.0, 5000.0, doc="m_sl")
     pad: PadParams = PadParams()
     soil: SoilParams = SoilParams()
@@ -160,7 +162,7 @@ class TrackParams(_Validated):
     irregularities: tuple[Defect, ...] = ()
 
     def _check(self) -> None:
-        for name in ("elements_per_bay", "window_sleepers", "full_bays", "bay_modes"):
+        for name in ("elements_per_bay", "window_sleepers", "full_bays", "bay_modes", "end_layer_bays"):
             if not isinstance(getattr(self, name), int):
                 raise ParameterError(f"{name}: must be a whole number")
         interior = 2 * (self.elements_per_bay - 1)

@@ -273,9 +273,11 @@ class Simulation:
         self._wheel_x0 = x0 - self._origin0 + self.wheel_offset_m
         ahead = sys_.rail_length_m - (self._x_lo + bay)
         behind = self._wheel_x0.min()
-        if ahead < self.sections_m[-1] + 2 * bay or behind < -self.sections_m[0] + 2 * bay:
-            raise ParameterError(f"track.window_sleepers: {n_sl} is too short for the contact zone; "
-                                 f"allowed range [8, 2000] with at least 4 bays beyond the contact zone")
+        margin = (2 + sc.track.end_layer_bays) * bay
+        if ahead < self.sections_m[-1] + margin or behind < -self.sections_m[0] + margin:
+            raise ParameterError(f"track.window_sleepers: {n_sl} is too short for the contact zone and the "
+                                 f"{sc.track.end_layer_bays} end-layer bays (track.end_layer_bays); allowed "
+                                 f"range [8, 2000] with at least 2 bays between the contact zone and each end layer")
 
     def _factorise(self) -> None:
         sys_, c = self.system, self._coef

@@ -16,6 +16,15 @@ contact can load any point of them. At a shift, the bay that becomes full is exp
 bay that becomes reduced (`full_bays` behind the wheel) is projected onto its modes, dropping only
 its content above the kept modes. `track.reduction: none` keeps full FE everywhere, the reference
 the reduced model is tested against.
+
+End layers. A shift cuts the rail at the rear end and adds a bay at rest at the front: a sudden
+change of the boundary that sends a high-frequency disturbance into the rail. Euler-Bernoulli
+bending waves have no speed limit (group velocity 2 sqrt(omega) (EI/m)^1/4, ~18 km/s at 30 kHz),
+so without damping it reached the wheel 0.6 ms after every shift as rail-acceleration bursts of
+up to 2000 m/s^2, growing from shift to shift (the rail itself has no damping in Tab. 1). The
+`end_layer_bays` outermost bays at each end get stiffness-proportional rail damping C = beta K,
+which damps the disturbance where it starts (zeta = beta omega / 2: 1 at 32 kHz) and leaves the
+bays near the wheels undamped.
 """
 
 from __future__ import annotations
@@ -186,18 +195,24 @@ def build_system(rail: RailParams, track: TrackParams, vehicle: VehicleModel, fu
         basis = red.basis()
         k_bay, m_bay = bay_matrices(elem.stiffness, elem.mass, e)
         k_red, m_red = basis.T @ k_bay @ basis, basis.T @ m_bay @ basis
-    for j in range(track.window_sleepers - 1):
+    n_bays = track.window_sleepers - 1
+    for j in range(n_bays):
+        beta = track.end_layer_damping_s if min(j, n_bays - 1 - j) < track.end_layer_bays else 0.0
         if full_bay[j]:
             for node in range(j * e, (j + 1) * e):
                 ed = [dofs.rail_w[node], dofs.rail_theta[node], dofs.rail_w[node + 1], dofs.rail_theta[node + 1]]
                 stiffness.add_block(ed, elem.stiffness)
                 mass.add_block(ed, elem.mass)
+                if beta:
+                    damping.add_block(ed, beta * elem.stiffness)
         else:
             left, right = j * e, (j + 1) * e
             bd = [dofs.rail_w[left], dofs.rail_theta[left], dofs.rail_w[right], dofs.rail_theta[right],
                   *dofs.bay_modes[j]]
             stiffness.add_block(bd, k_red)
             mass.add_block(bd, m_red)
+            if beta:
+                damping.add_block(bd, beta * k_red)
     rail_w_at_sleeper = dofs.rail_w[::e]
     assemble_support(track, rail_w_at_sleeper, dofs.sleeper, dofs.soil, mass, damping, stiffness)
     gravity = np.zeros(n)

@@ -137,3 +137,16 @@ def test_step_rejects_bad_counts():
     sim = Simulation(quick_scenario())
     with pytest.raises(ValueError, match="n_steps"):
         sim.step(-1)
+
+
+@pytest.mark.parametrize("end_layer_bays, limit_m_s2, quiet", [(3, 30.0, True), (0, 100.0, False)])
+def test_window_shifts_do_not_shake_the_rail(end_layer_bays, limit_m_s2, quiet):
+    """A round wheel rolling over five window shifts: the rail under it stays quiet with the
+    damped end layers; without them each shift's disturbance reaches the wheel (the reason the
+    layers exist, docs/validation.md section 6)."""
+    sim = Simulation(quick_scenario("wheel.flats=[]", "solver.duration_s=0.1", "output.rate_hz=1e5",
+                                    f"track.end_layer_bays={end_layer_bays}"))
+    block = sim.run()
+    rolling = block.time_s > 0.02
+    peak = np.abs(block.rail_acceleration_m_s2[rolling, 0]).max()
+    assert (peak < limit_m_s2) == quiet, peak
