@@ -84,7 +84,9 @@ class WheelProfile:
     def table_radius_at(self, phi: np.ndarray) -> np.ndarray:
         """Linear interpolation in the table, as the contact kernel does it."""
         pos = np.mod(phi, 2.0 * np.pi) * (TABLE_SIZE / (2.0 * np.pi))
-        i = np.floor(pos).astype(int)
+        # np.mod of a tiny negative angle rounds to exactly 2 pi: clamp to the last interval, as
+        # the kernel does.
+        i = np.minimum(np.floor(pos).astype(int), TABLE_SIZE - 1)
         frac = pos - i
         return self.radius_m + (1.0 - frac) * self.table_m[i] + frac * self.table_m[i + 1]
 

@@ -40,6 +40,11 @@ def test_table_matches_the_series():
     assert np.abs(p.table_radius_at(phi) - p.radius_at(phi)).max() < 5e-9  # linear interpolation: nanometres
 
 
+def test_table_at_a_tiny_negative_angle():
+    p = WheelProfile.from_params(WheelParams(harmonics=128))
+    assert p.table_radius_at(np.array([-1e-18]))[0] == pytest.approx(p.radius_at(np.array([0.0]))[0], abs=5e-9)
+
+
 def test_several_flats_at_their_angles():
     params = WheelParams(flats=(Flat(length_m=0.05, angle_deg=0.0), Flat(length_m=0.08, angle_deg=180.0)))
     p = WheelProfile.from_params(params)
