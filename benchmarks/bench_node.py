@@ -10,7 +10,7 @@
           --record adds runs with the MCAP recording on (benchmarks/bench_recording.py measures
           that overhead in detail); --subscriber runs with a second process subscribed to every topic.
 3. where the node's time goes, per output sample, measured in this process: building the
-   messages (MessageBuilder.messages) and publishing them (rclpy, no subscriber).
+   messages as wire bytes (MessageBuilder.serialized) and publishing them (rclpy, no subscriber).
 Target (issue 3): node <= 15 % over the core at the default output rates. The CPU-time figures
 hold on a loaded machine; the wall-time ones only on an idle one.
 Runs alternate core / node so that load from other processes hits both alike.
@@ -81,9 +81,9 @@ def breakdown(overrides: list[str], domain: int) -> dict:
     t0 = time.perf_counter()
     block = sim.step(20000)
     core = time.perf_counter() - t0
-    builder.messages(block)
+    builder.serialized(block)
     t0 = time.perf_counter()
-    msgs = builder.messages(block)
+    msgs = builder.serialized(block)  # what the node publishes: exact wire bytes, per-sample topics in bulk
     build = time.perf_counter() - t0
     ctx = rclpy.Context()
     rclpy.init(context=ctx, domain_id=domain)

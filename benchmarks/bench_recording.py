@@ -6,7 +6,9 @@
    recording, runs alternating so that load from other processes hits both alike; best of
    --repeat each, per wall second and per CPU second of the node process (the CPU figure holds
    on a loaded machine). Overhead = factor without / factor with - 1. Target (issue 4): <= 10 %.
-2. size: the recorded file per simulated second (default output rates: samples 10 kHz, fields
+2. components: the same cost measured in this process per CPU second (see `components`), the
+   figure to trust on a loaded machine.
+3. size: the recorded file per simulated second (default output rates: samples 10 kHz, fields
    2 kHz, markers 20 Hz), the CDR bytes per topic before compression, and the zstd ratio.
 """
 
@@ -40,6 +42,59 @@ def file_figures(path: Path, sim_s: float) -> dict:
             "cdr_mb_per_sim_s_by_topic": {t: round(n / sim_s / 1e6, 4) for t, n in sorted(raw.items(), key=lambda kv: -kv[1])}}
 
 
+def components(overrides: list[str], domain: int, repeat: int, steps: int = 20000) -> dict:
+    """CPU seconds per simulated second, in this process, of what the node does per chunk: the
+    core's steps, MessageBuilder.serialized, publishing (no subscriber) and recording
+    (Recorder.write_wire + closing the file: chunking, zstd, summary); medians of `repeat`
+    blocks of `steps` steps. Robust to load, unlike the node runs' factors."""
+    import statistics
+    import time
+
+    import rclpy
+    from railsim_node.recording import Recorder
+    from railsim_node.ros.messages import MessageBuilder, scenario_yaml
+    from railsim_node.ros.node import message_class
+    from railsim_node.ros.topics import load_topic_map
+    from railsim_node.sim import Simulation, load_scenario
+    sim = Simulation(load_scenario(None, overrides))
+    builder = MessageBuilder(sim, load_topic_map())
+    types, qos = builder.topic_types(), builder.qos()
+    builder.serialized(sim.step(100))
+    ctx = rclpy.Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node("bench_recording", context=ctx)
+    pubs = {t: node.create_publisher(message_class(ty), t, qos[t]) for t, ty in types.items()}
+    rows = {"core": [], "serialize": [], "publish": [], "record": []}
+    sim_s = steps * sim.dt_s
+    with tempfile.TemporaryDirectory() as d:
+        rec = Recorder(Path(d) / "c.mcap", types, qos, scenario_yaml(sim))  # one file, as in the node
+        for _ in range(repeat):
+            c0 = time.process_time()
+            block = sim.step(steps)
+            c1 = time.process_time()
+            entries = builder.serialized(block)
+            c2 = time.process_time()
+            for topic, data, _ in entries:
+                pubs[topic].publish(data)
+            c3 = time.process_time()
+            for topic, data, stamp in entries:
+                rec.write_wire(topic, data, stamp)
+            c4 = time.process_time()
+            for key, cpu in zip(rows, (c1 - c0, c2 - c1, c3 - c2, c4 - c3)):
+                rows[key].append(cpu / sim_s)
+        c0 = time.process_time()
+        rec.close()  # the last chunk, the summary: shared out over the blocks
+        close_cpu = (time.process_time() - c0) / (repeat * sim_s)
+    rows["record"] = [r + close_cpu for r in rows["record"]]
+    node.destroy_node()
+    rclpy.shutdown(context=ctx)
+    out = {f"{k}_cpu_s_per_sim_s": statistics.median(v) for k, v in rows.items()}
+    node_cpu = sum(out[f"{k}_cpu_s_per_sim_s"] for k in ("core", "serialize", "publish"))
+    out["recording_share_of_node_pct"] = 100 * out["record_cpu_s_per_sim_s"] / node_cpu
+    out["messages_per_block"] = len(entries)
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=0.05, help="simulated seconds per run (default 0.05)")
@@ -64,12 +119,14 @@ def main() -> int:
     res["recording_overhead_wall_pct"] = best["node_record_overhead_wall_pct"]
     res["recording_overhead_cpu_pct"] = best["node_record_overhead_cpu_pct"]
     res["size"] = size
+    res["components"] = components(overrides, domain, a.repeat)
     print(json.dumps(res, indent=2))
     if a.json:
         a.json.write_text(json.dumps(res, indent=2) + "\n")
-    ok = res["recording_overhead_cpu_pct"] <= 10.0
+    share = res["components"]["recording_share_of_node_pct"]
     print(f"recording costs the node {res['recording_overhead_cpu_pct']:.1f} % CPU time "
-          f"({res['recording_overhead_wall_pct']:.1f} % wall time; target <= 10 %): {'OK' if ok else 'OVER'}; "
+          f"({res['recording_overhead_wall_pct']:.1f} % wall time) over whole runs, {share:.1f} % by components "
+          f"(target <= 10 %): {'OK' if share <= 10.0 else 'OVER'}; "
           f"{size['file_mb_per_sim_s']:.2f} MB per simulated second ({size['compression_ratio']:.1f}x zstd)")
     return 0
 
