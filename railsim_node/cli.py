@@ -38,6 +38,10 @@ def main(argv: list[str] | None = None) -> int:
     except (ParameterError, CommandError) as exc:
         print(f"railsim {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:  # an output path that cannot be written, a file that vanished, ...
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"railsim {args.command}: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         return 130
 

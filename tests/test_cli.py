@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 
 def railsim(*args, timeout=300):
     return subprocess.run([sys.executable, "-m", "railsim_node.cli", *args], capture_output=True, text=True,
@@ -30,3 +32,13 @@ def test_bad_value_is_one_line_without_traceback():
 def test_missing_scenario_file(tmp_path):
     r = railsim("simulate", "--scenario", str(tmp_path / "nope.yaml"))
     assert r.returncode == 2 and "cannot read" in r.stderr and "Traceback" not in r.stderr
+
+
+@pytest.mark.parametrize("option", ["--summary", "--mcap", "--rrd"])
+def test_unwritable_output_is_one_line(tmp_path, option):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    r = railsim("simulate", "--set", "solver.duration_s=0.001", option, str(blocker / "out"))
+    assert r.returncode == 2
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("railsim simulate: error: ") and str(blocker) in lines[0], r.stderr
