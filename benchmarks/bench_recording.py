@@ -118,14 +118,19 @@ def main() -> int:
     res.update(best)
     res["recording_overhead_wall_pct"] = best["node_record_overhead_wall_pct"]
     res["recording_overhead_cpu_pct"] = best["node_record_overhead_cpu_pct"]
+    pairs = [100 * (off[1] / on[1] - 1) for off, on in zip(runs["node"], runs["node_record"])]
+    res["recording_overhead_cpu_pct_pairs"] = pairs  # run i without / run i with: the spread shows the noise
+    res["recording_overhead_cpu_pct_median_of_pairs"] = sorted(pairs)[len(pairs) // 2]
     res["size"] = size
     res["components"] = components(overrides, domain, a.repeat)
     print(json.dumps(res, indent=2))
     if a.json:
         a.json.write_text(json.dumps(res, indent=2) + "\n")
     share = res["components"]["recording_share_of_node_pct"]
-    print(f"recording costs the node {res['recording_overhead_cpu_pct']:.1f} % CPU time "
-          f"({res['recording_overhead_wall_pct']:.1f} % wall time) over whole runs, {share:.1f} % by components "
+    print(f"recording costs the node {res['recording_overhead_cpu_pct']:.1f} % CPU time best of runs "
+          f"({res['recording_overhead_wall_pct']:.1f} % wall time; median of pairs "
+          f"{res['recording_overhead_cpu_pct_median_of_pairs']:.1f} %, pairs "
+          f"{min(pairs):.0f}..{max(pairs):.0f} %), {share:.1f} % by components "
           f"(target <= 10 %): {'OK' if share <= 10.0 else 'OVER'}; "
           f"{size['file_mb_per_sim_s']:.2f} MB per simulated second ({size['compression_ratio']:.1f}x zstd)")
     return 0
