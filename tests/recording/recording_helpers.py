@@ -51,3 +51,15 @@ def synthetic_file(path: Path, n: int = 100, spacing_ns: int = 10_000_000, **rec
                 c.clock.sec, c.clock.nanosec = t // 10**9, t % 10**9
                 rec.write("/clock", c, t)
     return path
+
+
+def start_replay(ros, env: dict, path: Path, topics, *args) -> subprocess.Popen:
+    """`railsim replay --start-paused path *args`, resumed once the probe `ros` sees its publishers
+    on every topic (and a moment for the reliable readers to match): nothing is sent unheard."""
+    from std_srvs.srv import Trigger
+    proc = subprocess.Popen([RAILSIM, "replay", str(path), "--start-paused", "--quiet", *map(str, args)], cwd=REPO,
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    assert ros.spin_until(lambda: all(ros.node.count_publishers(t) for t in topics), 30), proc.poll()
+    ros.spin_for(1.0)
+    assert ros.call(Trigger, "/railsim_replay/resume").success
+    return proc

@@ -5,10 +5,9 @@ from __future__ import annotations
 
 import re
 import signal
-import subprocess
 
 import pytest
-from recording_helpers import RAILSIM, REPO, run_railsim
+from recording_helpers import run_railsim, start_replay
 
 from railsim_node.recording import Recording
 
@@ -39,9 +38,13 @@ def _topic_types_qos():
     return b.topic_types(), b.qos()
 
 
-def _received_equals_file(got: dict, in_file: dict, topics) -> None:
+def _received_equals_file(got: dict, in_file: dict, topics, startup=()) -> None:
+    """Per topic: the same bytes in the same order. `startup`: topics whose first message (sent
+    while the node starts, volatile) may go out before our reader has matched."""
     for topic in topics:
         received, held = [data for data, _ in got[topic]], in_file.get(topic, [])
+        if topic in startup and len(held) == len(received) + 1:
+            held = held[1:]
         assert len(received) == len(held), (topic, len(received), len(held))
         for i, (a, b) in enumerate(zip(received, held)):
             assert a == b, (topic, i, len(a), len(b), [k for k in range(min(len(a), len(b))) if a[k] != b[k]][:5])
@@ -64,10 +67,14 @@ def test_round_trip_live_file_offline_replay(ros, ros_env, node_processes, tmp_p
     assert rec.complete
     in_file = _by_topic(rec)
     reliable = [t for t in types if t != "/clock"]  # /clock is best effort, depth 1 (ROS convention)
-    _received_equals_file(got, in_file, reliable)
+    _received_equals_file(got, in_file, reliable, startup={"/diagnostics"})
     assert {d for d, _ in got["/clock"]} <= set(in_file["/clock"])
     stamps = [m.log_time for m in rec.messages([SAMPLE_TOPIC])]
     assert stamps == [k * NS // 2000 for k in range(1, 41)]  # no sample lost or repeated
+    from rosbags.highlevel import AnyReader
+    with AnyReader([path]) as reader:  # an independent reader decodes the node's file, /diagnostics too
+        decoded = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages()]
+    assert len(decoded) == rec.message_count
 
     offline = tmp_path / "offline.mcap"
     run_railsim("simulate", *[a for s in OFFLINE_SETS for a in ("--set", s)], "--mcap", offline)
@@ -79,8 +86,7 @@ def test_round_trip_live_file_offline_replay(ros, ros_env, node_processes, tmp_p
     replayed = ros.subscribe_raw({t: types[t] for t in reliable}, {t: qos[t] for t in reliable})
     for lst in replayed.values():
         lst.clear()
-    proc = subprocess.Popen([RAILSIM, "replay", str(path), "--delay", "2", "--quiet"], cwd=REPO,
-                            env=ros_env[1], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = start_replay(ros, ros_env[1], path, reliable)
     total = sum(len(in_file.get(t, [])) for t in reliable)
     assert ros.spin_until(lambda: proc.poll() is not None and sum(map(len, replayed.values())) >= total, 60), \
         (proc.poll(), sum(map(len, replayed.values())), total)
@@ -103,9 +109,10 @@ def test_default_record_path_is_timestamped_and_empty_is_off(node_processes, tmp
     assert list(off.iterdir()) == [], list(off.iterdir())  # '' = no recording, nothing written
 
 
-def test_node_splits_by_duration(node_processes, tmp_path):
+def test_node_splits_by_duration_and_selects_topics(node_processes, tmp_path):
     path = tmp_path / "split.mcap"
-    node = node_processes(dict(NODE, record_path=str(path), record_split_duration_s=0.005))
+    node = node_processes(dict(NODE, record_path=str(path), record_split_duration_s=0.005,
+                               record_topics=f"{SAMPLE_TOPIC},/clock"))
     assert node.wait(60) == 0, node.log()
     parts = sorted(tmp_path.glob("split_*.mcap"), key=lambda p: int(p.stem.split("_")[1]))
     assert len(parts) >= 4, parts  # 20 ms in 5 ms files
@@ -113,6 +120,7 @@ def test_node_splits_by_duration(node_processes, tmp_path):
     for p in parts:
         r = Recording(p)
         assert r.complete and r.scenario_yaml  # each part stands alone
+        assert set(r.topics) == {SAMPLE_TOPIC, "/clock"}  # record_topics: only these
         first, last = r.time_range_ns
         assert last - first < 5_000_000 + NS // 2000, (p, first, last)
         stamps += [m.log_time for m in r.messages([SAMPLE_TOPIC])]

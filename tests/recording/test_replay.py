@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 import pytest
-from recording_helpers import RAILSIM, REPO, run_railsim, synthetic_file
+from recording_helpers import RAILSIM, REPO, run_railsim, start_replay, synthetic_file
 
 from railsim_node.recording import Recording
 from railsim_node.recording.player import Player, PlayOptions, open_recordings
@@ -101,7 +101,7 @@ def test_replay_publishes_the_file_bytes_in_order(ros, ros_env, offline_file):
     rec = Recording(offline_file)
     types = {t: i.type_name for t, i in rec.topics.items() if t != "/clock"}
     got = ros.subscribe_raw(types, {t: i.qos_profiles[0] for t, i in rec.topics.items()})
-    proc = _replay_proc(ros_env[1], offline_file, "--rate", "0.2", "--delay", "3", "--exclude-topics", "/clock", "--quiet")
+    proc = start_replay(ros, ros_env[1], offline_file, types, "--rate", "0.2", "--exclude-topics", "/clock")
     expected = {t: [] for t in types}
     for m in rec.messages():
         if m.topic in expected:
