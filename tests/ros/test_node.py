@@ -111,7 +111,10 @@ def test_stays_up_after_duration_when_asked(probe, start_node):
     from diagnostic_msgs.msg import DiagnosticArray
     seen = []
     probe.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: seen.append(_diag(m)), 50)
-    node = start_node(duration_s=0.002, exit_on_done=False)
+    node = start_node(duration_s=0.002, exit_on_done=False, start_paused=True)
+    assert probe.wait_for_publishers(["/diagnostics"]), node.log()
+    probe.spin_for(0.5)  # the reader matches before the (short) run
+    assert probe.trigger("resume").success
     assert probe.spin_until(lambda: seen and seen[-1]["state"] == "done", 30), node.log()
     probe.spin_for(1.0)
     assert node.proc.poll() is None  # still up
