@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
-# railsim-node on the paper's scenario (msgs_config/node_params.yaml), recording every topic to
+# railsim-node on the paper's scenario (msgs_config/node_params.yaml), recording every topic (and the rerun .rrd beside it) to
 # recordings/<scenario>-<UTC time>.mcap (the node's default record_path; needs
 # railsim_node.recording, issue 4). Extra arguments are ROS arguments, e.g.
 #   bash launch_scripts/node.sh -p real_time_factor:=0.0 -p speed_kmh:=80.0
-#   bash launch_scripts/node.sh -p record_path:="''"          # the node alone, no recording
+#   bash launch_scripts/node.sh -p record_path:="''" -p rerun:=off   # the node alone: no MCAP, no .rrd
 # Subscribers: same ROS_DOMAIN_ID; see examples/ros_subscriber.py and docs/ros.md.
 set -euo pipefail
 cd "$(dirname "$0")/.."

@@ -32,7 +32,7 @@ railsim_node:
     record_split_duration_s: 0.0
     record_flush_interval_s: 1.0
     # 3D view (railsim_node.viz, issue 6)
-    rerun: "off"                      # off | save | spawn | connect | serve, e.g. "spawn,save"
+    rerun: "save"                     # off | save | spawn | connect | serve, e.g. "spawn,save"; save: .rrd beside the recording
     rerun_path: ""
     rerun_url: ""
     rerun_bind: "127.0.0.1:9876"      # where spawn's viewer / serve's gRPC server listen

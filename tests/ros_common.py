@@ -112,6 +112,9 @@ class NodeProcess:
     def __init__(self, env: dict, tmp: Path, params: dict, extra_args=(), cwd: Path = REPO):
         self.log_path = tmp / f"node-{time.monotonic_ns()}.log"
         args = [str(NODE_EXE), *extra_args, "--ros-args"]
+        # The 3D view is on by default (rerun=save); tests that do not ask for it leave it off.
+        # Passed unquoted, as users type it (`-p rerun:=off` arrives as the YAML boolean false).
+        params = {"rerun": "off", **params}
         for k, v in params.items():
             args += ["-p", f"{k}:={_ros_value(v)}"]
         self._log = open(self.log_path, "w")

@@ -31,6 +31,7 @@ from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterVal
                               ParameterException)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy._rclpy_pybind11 import RCLError
 from std_srvs.srv import Trigger
 
@@ -126,6 +127,10 @@ class RailsimNode(Node):
 
     def _declare_one(self, name, default, description, rng) -> None:
         """declare_parameter, with rclpy's range/type errors turned into one line naming the key."""
+        given = self._parameter_overrides.get(name)
+        if name == "rerun" and given is not None and given.value is False:
+            # `-p rerun:=off` arrives as the YAML boolean false: it means the mode "off".
+            self._parameter_overrides[name] = Parameter(name, value="off")
         try:
             self.declare_parameter(name, default, _descriptor(description, rng))
         except InvalidParameterValueException:

@@ -75,8 +75,9 @@ NODE_SETTINGS = [
     NodeSetting("record_split_duration_s", 0.0, "start a new file after this much sim time, s; 0 = never", (0.0, 1e7)),
     NodeSetting("record_flush_interval_s", 1.0,
                 "sim time between flushed chunks, s (bounds the loss after a crash)", (0.001, 1e4)),
-    NodeSetting("rerun", "off", "rerun 3D view: off | save | spawn | connect | serve, combined with ',' "
-                                "(e.g. 'spawn,save') (start-up only)"),
+    NodeSetting("rerun", "save", "rerun 3D view: off | save | spawn | connect | serve, combined with ',' "
+                                 "(e.g. 'spawn,save'); save (an .rrd beside the recording) is the headless "
+                                 "default (start-up only)"),
     NodeSetting("rerun_path", "", "the .rrd file for rerun=save; '' = the recording's name with .rrd "
                                   "(or recordings/<scenario>-<utc>.rrd without a recording)"),
     NodeSetting("rerun_url", "", "viewer URL for rerun=connect; '' = rerun+http://127.0.0.1:9876/proxy"),

@@ -84,3 +84,19 @@ def test_bad_rerun_values_end_the_node_with_one_line(tmp_path, param, value, wor
     assert len(errors) == 1 and param in errors[0] and words in errors[0], out
     assert "Traceback" not in out
     assert not list(tmp_path.rglob("*.rrd"))
+
+
+@pytest.mark.parametrize("rerun", [None, "off"])
+def test_default_saves_beside_the_recording_and_off_turns_it_off(tmp_path, rerun):
+    """The headless default is save: the .rrd takes the recording's name. `-p rerun:=off`,
+    unquoted as users type it, reaches the node as the YAML boolean false and means off."""
+    mcap = tmp_path / "run.mcap"
+    params = {"record_path": str(mcap)} | ({"rerun": rerun} if rerun else {})
+    proc = _node(tmp_path, **params)
+    out = proc.communicate(timeout=90)[0]
+    assert proc.returncode == 0, out
+    assert mcap.exists(), out
+    if rerun is None:
+        verify(mcap.with_suffix(".rrd"))
+    else:
+        assert not list(tmp_path.rglob("*.rrd")), out
