@@ -4,9 +4,10 @@
                                               [--record] [--subscriber]
 
 1. core:  Simulation.step() in chunks to the duration (nothing else), best of --repeat.
-2. node:  railsim-node in a subprocess, real_time_factor 0 (as fast as possible), recording off;
-          its "real-time factor ... over the run" (sim time / wall time from the first chunk to
-          done) and the same per CPU second of the node process (all threads), best of --repeat.
+2. node:  railsim-node in a subprocess, real_time_factor 0 (as fast as possible), recording and
+          3D view off (the view's cost: benchmarks/bench_rerun.py --node); its "real-time factor
+          ... over the run" (sim time / wall time from the first chunk to done) and the same
+          per CPU second of the node process (all threads), best of --repeat.
           --record adds runs with the MCAP recording on (benchmarks/bench_recording.py measures
           that overhead in detail); --subscriber runs with a second process subscribed to every topic.
 3. where the node's time goes, per output sample, measured in this process: building the
@@ -50,7 +51,7 @@ def core_factor(overrides: list[str]) -> tuple[float, float]:
 def node_factor(overrides: list[str], env: dict, record: Path | None = None,
                 subscriber: bool = False) -> tuple[float, float]:
     """(sim s per wall s, sim s per CPU s of the node process) over the node's run (from its log)."""
-    args = [str(NODE_EXE), "--ros-args", "-p", "real_time_factor:=0.0", "-p",
+    args = [str(NODE_EXE), "--ros-args", "-p", "real_time_factor:=0.0", "-p", "rerun:=off", "-p",
             f"record_path:={record if record else chr(39) * 2}", "-p", f"scenario_set:={'; '.join(overrides)}"]
     sub = None
     if subscriber:
