@@ -27,7 +27,6 @@ from operator import itemgetter
 
 import numpy as np
 import yaml
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from sensor_msgs.msg import Imu
@@ -36,6 +35,7 @@ from std_msgs.msg import String
 from ..instruments import InstrumentSet, instrumented_simulation, load_instruments
 from ..instruments.config import InstrumentConfig
 from ..instruments.instrument_set import gauge_positions_m
+from ..recording.cdr import TemplateEncoder
 from ..sim import Scenario, Simulation
 from .messages import NS, MessageBuilder, stamp_ns, time_msg
 from .topics import QoS, TopicMap
@@ -96,57 +96,6 @@ def _imu_template(frame_id: str) -> Imu:
     return m
 
 
-class StampedCdr:
-    """Serialized messages of one fixed-layout stamped type in bulk: rclpy serializes one
-    template (so the layout is rclpy's own), then numpy writes each message's stamp and float64
-    fields into copies of it. About 1 us a message instead of ~60 us for build + serialize,
-    which matters at 50 kHz x many instruments. The bytes are what a publisher sends
-    (Publisher.publish and Recorder.write take them as they are)."""
-
-    _SEC, _NSEC = 0x1A2B3C4D, 0x2B3C4D5E  # markers to find the stamp in the template
-
-    def __init__(self, type_name: str, template, fields: tuple[str, ...]):
-        """template: a message of type_name with header.frame_id set; fields: dotted float64
-        field paths."""
-        from rclpy.serialization import serialize_message
-
-        from ..recording.cdr import wire_bytes
-        template.header.stamp = Time(sec=self._SEC, nanosec=self._NSEC)
-        markers = [1.0e-300 * (i + 3) for i in range(len(fields))]
-        for path, value in zip(fields, markers):
-            obj, name = _owner(template, path)
-            setattr(obj, name, value)
-        raw = wire_bytes(type_name, serialize_message(template))  # padding zeroed, cut to the content
-        self._sec = raw.index(np.int32(self._SEC).tobytes())
-        self._nsec = raw.index(np.uint32(self._NSEC).tobytes())
-        self._offsets = [raw.index(np.float64(v).tobytes()) for v in markers]
-        blank = bytearray(raw)
-        for off in [self._sec, self._nsec]:
-            blank[off:off + 4] = bytes(4)
-        for off in self._offsets:
-            blank[off:off + 8] = bytes(8)
-        self._template = np.frombuffer(bytes(blank), dtype=np.uint8)
-
-    def encode(self, stamps_ns: np.ndarray, values: np.ndarray) -> list[bytes]:
-        """stamps_ns (n,) int, values (n, fields) -> n serialized messages."""
-        n = stamps_ns.size
-        buf = np.tile(self._template, (n, 1))
-        stamps_ns = np.asarray(stamps_ns, dtype=np.int64)
-        buf[:, self._sec:self._sec + 4] = (stamps_ns // NS).astype("<i4").view(np.uint8).reshape(n, 4)
-        buf[:, self._nsec:self._nsec + 4] = (stamps_ns % NS).astype("<u4").view(np.uint8).reshape(n, 4)
-        v = np.ascontiguousarray(values, dtype="<f8")
-        for j, off in enumerate(self._offsets):
-            buf[:, off:off + 8] = v[:, j:j + 1].view(np.uint8)
-        return [row.tobytes() for row in buf]
-
-
-def _owner(msg, path: str):
-    parts = path.split(".")
-    for part in parts[:-1]:
-        msg = getattr(msg, part)
-    return msg, parts[-1]
-
-
 class InstrumentMessages:
     """The instrument topics of one InstrumentSet; same interface as MessageBuilder."""
 
@@ -161,11 +110,11 @@ class InstrumentMessages:
         self._config_topic, self._detector_topic = f"{prefix}/config", f"{prefix}/detector"
         self._qos = {t: (_LATCHED if t == self._config_topic else data_qos) for t in self._types}
         self._config_text = config_yaml(iset)
-        self._wrench = StampedCdr("geometry_msgs/msg/WrenchStamped", _framed(WrenchStamped, frame_id),
+        self._wrench = TemplateEncoder("geometry_msgs/msg/WrenchStamped", _framed(WrenchStamped, frame_id),
                                   ("wrench.force.z",))
-        self._vector = StampedCdr("geometry_msgs/msg/Vector3Stamped", _framed(Vector3Stamped, frame_id),
+        self._vector = TemplateEncoder("geometry_msgs/msg/Vector3Stamped", _framed(Vector3Stamped, frame_id),
                                   ("vector.x", "vector.y", "vector.z"))
-        self._imu = StampedCdr("sensor_msgs/msg/Imu", _imu_template(frame_id), ("linear_acceleration.z",))
+        self._imu = TemplateEncoder("sensor_msgs/msg/Imu", _imu_template(frame_id), ("linear_acceleration.z",))
         self.reset()
 
     def topic_types(self) -> dict[str, str]:

@@ -87,10 +87,10 @@ def test_bulk_encoding_is_rclpy_serialization():
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import Imu
 
-    from railsim_node.recording.cdr import wire_bytes
-    from railsim_node.ros.instrument_messages import StampedCdr, _imu_template
+    from railsim_node.recording.cdr import TemplateEncoder, wire_bytes
+    from railsim_node.ros.instrument_messages import _imu_template
 
-    enc = StampedCdr("sensor_msgs/msg/Imu", _imu_template("world"), ("linear_acceleration.z",))
+    enc = TemplateEncoder("sensor_msgs/msg/Imu", _imu_template("world"), ("linear_acceleration.z",))
     stamps = np.array([20_000, 1_000_000_040_000, 3 * 10**9 + 7])
     values = np.array([[1.5], [-2.25e3], [0.0]])
     for data, s, v in zip(enc.encode(stamps, values), stamps.tolist(), values[:, 0].tolist()):
