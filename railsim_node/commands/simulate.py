@@ -99,14 +99,6 @@ def instruments_from_args(args):
     return load_instruments(args.instruments, args.instrument_overrides)
 
 
-def build_simulation(scenario, config):
-    """(Simulation, InstrumentSet or None)."""
-    if config is None:
-        return Simulation(scenario), None
-    from ..instruments import instrumented_simulation
-    return instrumented_simulation(scenario, config)
-
-
 def execute(sim: Simulation, sinks: list[Sink], progress=None, instruments=None) -> dict:
     """Run to solver.duration_s through the sinks (closed at the end); the summary, with
     "error" after a solver failure and "instruments" (detector figures) with instruments."""
@@ -137,7 +129,8 @@ def run(args) -> int:
         from .sweep import run_sweep
         return run_sweep(args)
     scenario = scenario_from_args(args)
-    sim, instruments = build_simulation(scenario, instruments_from_args(args))
+    from ..instruments import simulation_for
+    sim, instruments = simulation_for(scenario, instruments_from_args(args))
     progress = _Progress(args.progress == "on" or (args.progress == "auto" and sys.stderr.isatty()))
     summary = execute(sim, open_sinks(args, sim, instruments), progress, instruments)
     failure = summary.get("error")

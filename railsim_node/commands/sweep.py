@@ -60,13 +60,13 @@ def summary_row(case: Case, summary: dict) -> dict:
 
 def run_case(case: Case) -> dict:
     """Run one case to its end (in a worker process, local or Dask) and return its row."""
-    from ..instruments import load_instruments
+    from ..instruments import load_instruments, simulation_for
     from ..sim import load_scenario
-    from .simulate import build_simulation, execute, open_sinks
+    from .simulate import execute, open_sinks
 
     scenario = load_scenario(case.scenario, case.overrides)
     config = load_instruments(case.instruments, case.instrument_set) if case.instruments else None
-    sim, iset = build_simulation(scenario, config)
+    sim, iset = simulation_for(scenario, config)
     final = Path(case.recording) if case.recording else None
     partial = final.with_name(final.stem + ".partial.mcap") if final else None
     if partial:

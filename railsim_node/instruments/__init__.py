@@ -4,7 +4,7 @@ turns readings into messages."""
 
 from .config import InstrumentConfig, InstrumentSpec, load_instruments
 from .detector import WheelDetector, WheelSummary
-from .instrument_set import InstrumentSet, Reading, instrumented_simulation, probes_for
+from .instrument_set import InstrumentSet, Reading, instrumented_simulation, probes_for, simulation_for
 
 __all__ = ["InstrumentConfig", "InstrumentSpec", "InstrumentSet", "Reading", "WheelDetector", "WheelSummary",
-           "instrumented_simulation", "load_instruments", "probes_for"]
+           "instrumented_simulation", "load_instruments", "probes_for", "simulation_for"]

@@ -174,6 +174,13 @@ class InstrumentSet:
                 "alarm_levels_n": list(self.config.detector.alarm_levels_n)}
 
 
+def simulation_for(scenario: Scenario, config: InstrumentConfig | None) -> tuple[Simulation, InstrumentSet | None]:
+    """The Simulation of a run: plain without instruments, else instrumented (and its InstrumentSet)."""
+    if config is None:
+        return Simulation(scenario), None
+    return instrumented_simulation(scenario, config)
+
+
 def instrumented_simulation(scenario: Scenario, config: InstrumentConfig) -> tuple[Simulation, InstrumentSet]:
     """A Simulation carrying the probes of `config`, and the InstrumentSet reading them."""
     if not config.instruments:

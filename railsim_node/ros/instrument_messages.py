@@ -32,7 +32,7 @@ from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from sensor_msgs.msg import Imu
 from std_msgs.msg import String
 
-from ..instruments import InstrumentSet, instrumented_simulation, load_instruments
+from ..instruments import InstrumentSet, load_instruments, simulation_for
 from ..instruments.config import InstrumentConfig
 from ..instruments.instrument_set import gauge_positions_m
 from ..recording.cdr import TemplateEncoder
@@ -237,8 +237,7 @@ def build_simulation(scenario: Scenario, topic_map: TopicMap, instruments_file: 
                      instrument_overrides=()) -> tuple[Simulation, MessageBuilder | CombinedBuilder]:
     """The node's and the recorder's hook: without an instruments file, Simulation + MessageBuilder
     as before; with one, the instrumented simulation and both builders."""
-    if not instruments_file and not instrument_overrides:
-        sim = Simulation(scenario)
-        return sim, MessageBuilder(sim, topic_map)
-    sim, iset = instrumented_simulation(scenario, load_instruments(instruments_file or None, instrument_overrides))
-    return sim, recording_builder(sim, iset, topic_map)
+    config = (load_instruments(instruments_file or None, instrument_overrides)
+              if instruments_file or instrument_overrides else None)
+    sim, iset = simulation_for(scenario, config)
+    return sim, MessageBuilder(sim, topic_map) if iset is None else recording_builder(sim, iset, topic_map)
