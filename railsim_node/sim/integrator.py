@@ -57,7 +57,8 @@ def csr_matvec_add(indptr, indices, data, x, out, scale):
 def lu_solve(lptr, lidx, lval, uptr, uidx, uval, udiag, perm_r, perm_c, b, work, x):
     """x = A^-1 b from SuperLU factors Pr A Pc = L U, given row-wise (CSR) with L's unit
     diagonal and U's diagonal taken out. Row-wise substitution accumulates in a register and
-    writes each unknown once, which measured ~7 % faster here than column-wise."""
+    writes each unknown once (with the one-pass K, C product: 67 against 70 us a step, a loaded
+    2-core machine)."""
     n = b.size
     for i in range(n):
         work[perm_r[i]] = b[i]
