@@ -22,6 +22,7 @@ def _script(name: str, *args: str, env: dict, timeout: float = 180) -> subproces
 
 def test_node_alone_then_with_recording_and_view_then_replayed(ros_env, tmp_path, probe):
     from geometry_msgs.msg import WrenchStamped
+    from std_srvs.srv import Trigger
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     _, env = ros_env
@@ -37,13 +38,18 @@ def test_node_alone_then_with_recording_and_view_then_replayed(ros_env, tmp_path
     assert len(recorded) == round(0.02 * 2000.0)
 
     got = probe.subscribe(CONTACT_FORCE, WrenchStamped, QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-    replay = subprocess.Popen(["bash", str(REPO / "launch_scripts" / "replay.sh"), str(mcap), "--rate", "0.5"],
+    # Started paused and resumed once the probe sees its publisher (the script's fixed 1 s delay
+    # is too short for discovery on a busy machine): nothing is sent unheard.
+    replay = subprocess.Popen(["bash", str(REPO / "launch_scripts" / "replay.sh"), str(mcap), "--rate", "0.5",
+                               "--start-paused"],
                               env=env, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    assert probe.spin_until(lambda: probe.node.count_publishers(CONTACT_FORCE) > 0, 60), replay.poll()
+    probe.spin_for(1.0)
+    assert probe.call(Trigger, "/railsim_replay/resume").success
     deadline = time.monotonic() + 120
     while replay.poll() is None and time.monotonic() < deadline:
         probe.executor.spin_once(timeout_sec=0.05)
-    for _ in range(40):  # what is still in flight
-        probe.executor.spin_once(timeout_sec=0.05)
+    probe.spin_for(2.0)  # what is still in flight
     out = replay.communicate(timeout=10)[0]
     assert replay.returncode == 0, out
     assert len(got) == len(recorded), out
