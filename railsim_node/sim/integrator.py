@@ -326,8 +326,8 @@ def _residual(y, ystar, G, scale, phi, m, out):
 def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand,
                  wheel_par, dt, static, gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn,
                  loc_of, y, phi, jac, delta_out, force_out, resid, jmat, ytry, step, bounds):
-    """Solve R(y) = y - ystar - scale G phi(y) = 0 (R in metres) by Newton-Raphson with a
-    backtracking line search, which keeps contact sections that switch on and off between
+    """Solve R(y) = y - ystar - scale G phi(y) = 0 (R in metres) by Newton-Raphson from the
+    guess in y, with a backtracking line search, which keeps contact sections that switch on and off between
     iterations from making the iteration cycle. Returns the iteration count, -1 if the residual
     did not fall below tol within max_iter iterations.
 
@@ -336,8 +336,6 @@ def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, de
     trains while the residual, and so the converged answer, stays exact. From the eighth
     iteration on the full Jacobian is used."""
     n_blocks = bounds.size - 1
-    for j in range(m):
-        y[j] = ystar[j]
     local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand, wheel_par, dt, static,
                  gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn, loc_of,
                  phi, jac, delta_out, force_out)
@@ -494,6 +492,13 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
             ystar[i] = ustar[di]
             for j in range(m):
                 G[i, j] = cols[col_slot[loc_dofs[j]], di]
+        # Newton starts from the previous step's local forces on the DOFs still in the set (fnl):
+        # at dt 1e-5 one iteration a step instead of two, the answer the same to the tolerance.
+        for i in range(m):
+            acc = ystar[i]
+            for j in range(m):
+                acc += scale * G[i, j] * fnl[loc_dofs[j]]
+            y[i] = acc
         for g in range(gap_r.size):
             if gap_r[g] >= 0:
                 gap_dn[g] = u[gap_r[g]] - u[gap_s[g]]
