@@ -18,7 +18,7 @@ track:
   elements_per_bay: 10
   window_sleepers: 40                   # open: length of the moving track window (docs/validation.md)
   reduction: craig_bampton              # open: bays away from the wheel reduced (none = full FE everywhere)
-  full_bays: 2                          # full-FE bays on each side of the wheel's bay
+  full_bays: 1                          # full-FE bays on each side of the bays the contact zone reaches
   bay_modes: 2                          # fixed-interface modes kept per reduced bay
   end_layer_bays: 3                     # open: damped rail bays at each window end (absorb the shift's disturbance)
   end_layer_damping_s: 1.0e-5           # open: beta of C = beta K in those bays (zeta = 1 at 32 kHz, 0.03 at 1 kHz)

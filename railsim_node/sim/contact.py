@@ -91,7 +91,9 @@ def creep_force_n(normal_force_n, creepage, friction_coefficient, creep_saturati
 
 @njit(cache=True, inline="always")
 def table_radius(table, radius, phi):
-    pos = (phi % (2.0 * math.pi)) * (TABLE_SIZE / (2.0 * math.pi))
+    # Wrap by floor, not by %: numba's float modulo calls fmod, a third of the tread lookup's cost.
+    turns = phi * (0.5 / math.pi)
+    pos = (turns - math.floor(turns)) * TABLE_SIZE
     i = int(pos)
     if i >= TABLE_SIZE:
         i = TABLE_SIZE - 1

@@ -88,12 +88,19 @@ def kc_matvec_sub(indptr, indices, k_val, c_val, p, q, out):
 
 
 @njit(cache=True, inline="always")
-def shape4(xi, h, phi, out):
+def shape_values(xi, h, phi):
+    """Hermite shape functions (w1, theta1, w2, theta2) of a beam element with shear parameter phi
+    at xi = x / h in [0, 1], as a tuple (no array to allocate in the hot loop)."""
     s = 1.0 / (1.0 + phi)
-    out[0] = s * (2 * xi**3 - 3 * xi**2 - phi * xi + 1 + phi)
-    out[1] = s * h * (xi**3 - (2 + phi / 2) * xi**2 + (1 + phi / 2) * xi)
-    out[2] = s * (-2 * xi**3 + 3 * xi**2 + phi * xi)
-    out[3] = s * h * (xi**3 - (1 - phi / 2) * xi**2 - (phi / 2) * xi)
+    return (s * (2 * xi**3 - 3 * xi**2 - phi * xi + 1 + phi),
+            s * h * (xi**3 - (2 + phi / 2) * xi**2 + (1 + phi / 2) * xi),
+            s * (-2 * xi**3 + 3 * xi**2 + phi * xi),
+            s * h * (xi**3 - (1 - phi / 2) * xi**2 - (phi / 2) * xi))
+
+
+@njit(cache=True, inline="always")
+def shape4(xi, h, phi, out):
+    out[0], out[1], out[2], out[3] = shape_values(xi, h, phi)
 
 
 @njit(cache=True)
@@ -103,10 +110,8 @@ def rail_field_at(x, h, phi, rail_w, rail_t, field):
     e = int(math.floor(x / h))
     if e < 0 or e >= n_el:
         return 0.0
-    n = np.empty(4)
-    shape4(x / h - e, h, phi, n)
-    return (n[0] * field[rail_w[e]] + n[1] * field[rail_t[e]]
-            + n[2] * field[rail_w[e + 1]] + n[3] * field[rail_t[e + 1]])
+    n0, n1, n2, n3 = shape_values(x / h - e, h, phi)
+    return n0 * field[rail_w[e]] + n1 * field[rail_t[e]] + n2 * field[rail_w[e + 1]] + n3 * field[rail_t[e + 1]]
 
 
 @njit(cache=True, inline="always")
@@ -427,21 +432,23 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
     ustar = np.empty(n)
     work = np.empty(n)
     loc_of = np.full(n, -1, dtype=np.int64)
-    loc_dofs = np.empty(MAX_LOCAL, dtype=np.int64)
+    loc_dofs = np.empty(MAX_LOCAL, dtype=np.uint64)  # unsigned: see simulation.INDEX
     sec_n = np.empty((n_w, n_sec, 4))
     sec_base = np.empty((n_w, n_sec))
     sec_tread = np.empty((n_w, n_sec))
-    sec_loc = np.empty((n_w, n_sec, 5), dtype=np.int64)
+    sec_loc = np.empty((n_w, n_sec, 5), dtype=np.uint64)
     cand = np.zeros((n_w, n_sec), dtype=np.bool_)
-    cand_idx = np.empty((n_w, n_sec), dtype=np.int64)
+    cand_idx = np.empty((n_w, n_sec), dtype=np.uint64)
     n_cand = np.zeros(n_w, dtype=np.int64)
     bounds = np.zeros(n_w + 2, dtype=np.int64)
-    G = np.empty((MAX_LOCAL, MAX_LOCAL))
+    # The m x m matrices of the local set live in flat buffers reshaped to m x m each step: with a
+    # fixed MAX_LOCAL row stride their few used rows fell into the same cache sets.
+    g_buf = np.empty(MAX_LOCAL * MAX_LOCAL)
     ystar = np.empty(MAX_LOCAL)
     y = np.empty(MAX_LOCAL)
     phi = np.empty(MAX_LOCAL)
-    jac = np.empty((MAX_LOCAL, MAX_LOCAL))
-    jmat = np.empty((MAX_LOCAL, MAX_LOCAL))
+    jac_buf = np.empty(MAX_LOCAL * MAX_LOCAL)
+    jmat_buf = np.empty(MAX_LOCAL * MAX_LOCAL)
     resid = np.empty(MAX_LOCAL)
     ytry = np.empty(MAX_LOCAL)
     nstep = np.empty(MAX_LOCAL)
@@ -487,6 +494,9 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
                           contact_dof, h, phi_shear, rail_w, rail_t, surf, surf_origin, surf_dx, surf_max,
                           gap_limit, gap_r, gap_s, loc_of, loc_dofs, sec_n, sec_base, sec_tread,
                           sec_loc, cand, delta_now, cand_idx, n_cand, bounds)
+        G = g_buf[:m * m].reshape((m, m))
+        jac = jac_buf[:m * m].reshape((m, m))
+        jmat = jmat_buf[:m * m].reshape((m, m))
         for i in range(m):
             di = loc_dofs[i]
             ystar[i] = ustar[di]

@@ -151,7 +151,7 @@ class TrackParams(_Validated):
     elements_per_bay: int = num(10, 1, 100)
     window_sleepers: int = num(40, 8, 2000, doc="sleepers in the moving track window")
     reduction: Literal["none", "craig_bampton"] = "craig_bampton"
-    full_bays: int = num(2, 1, 1000, doc="bays kept as full FE on each side of a wheel's bay")
+    full_bays: int = num(1, 1, 1000, doc="bays kept as full FE on each side of a wheel's bay")
     bay_modes: int = num(2, 1, 200, doc="fixed-interface modes per reduced bay")
     end_layer_bays: int = num(3, 0, 1000, doc="bays at each window end with rail damping C = beta K")
     end_layer_damping_s: float = num(1e-5, 0.0, 1e-3, doc="beta of the end layers' rail damping")

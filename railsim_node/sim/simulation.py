@@ -385,10 +385,10 @@ class Simulation:
     def _local_geometry(self, u, wheel_x, wheel_theta, origin):
         n_w, n_sec = self.n_wheels, self.sections_m.size
         arr = dict(loc_of=np.full(self.system.n_dofs, -1, dtype=np.int64),
-                   loc_dofs=np.empty(ker.MAX_LOCAL, dtype=np.int64), sec_n=np.empty((n_w, n_sec, 4)),
+                   loc_dofs=np.empty(ker.MAX_LOCAL, dtype=INDEX), sec_n=np.empty((n_w, n_sec, 4)),
                    sec_base=np.empty((n_w, n_sec)), sec_tread=np.empty((n_w, n_sec)),
-                   sec_loc=np.empty((n_w, n_sec, 5), dtype=np.int64), cand=np.zeros((n_w, n_sec), dtype=np.bool_),
-                   delta_free=np.empty((n_w, n_sec)), cand_idx=np.empty((n_w, n_sec), dtype=np.int64),
+                   sec_loc=np.empty((n_w, n_sec, 5), dtype=INDEX), cand=np.zeros((n_w, n_sec), dtype=np.bool_),
+                   delta_free=np.empty((n_w, n_sec)), cand_idx=np.empty((n_w, n_sec), dtype=INDEX),
                    n_cand=np.zeros(n_w, dtype=np.int64), bounds=np.zeros(n_w + 2, dtype=np.int64))
         gap_r, gap_s, _ = self._gap_arrays(origin)
         dofs, sys_ = self.system.dofs, self.system
