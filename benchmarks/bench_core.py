@@ -14,12 +14,23 @@ the K, C products per step on the full ~1,000-DOF model) costs 170 us per step. 
 core's cost is also given as a speed-up over it and as the real-time factor it implies on the
 issue's machine (170 us / direct-loop cost here, times the factor measured here). The targets
 become: speed-up >= 17 over the direct loop (10 us per step there) at dt 1e-5 and at 1e-6.
+
+This machine's speed drifts by tens of percent over seconds (a shared VM), so the direct loop and
+the two core runs are measured in alternation for --rounds rounds; each figure is the least
+disturbed (fastest) round, the speed-up is fastest over fastest, and the spread of the per-round
+speed-ups is printed beside it. OpenBLAS is held to one thread: the core runs on one core, and idle
+OpenBLAS threads spin on the others and bill their CPU time to this process.
 """
 
 from __future__ import annotations
 
+import os
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy loads OpenBLAS
+
 import argparse
 import resource
+import statistics
 import time
 
 import numpy as np
@@ -71,29 +82,38 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--long", type=float, default=0.0, help="also run this many simulated seconds (round wheel)")
     ap.add_argument("--duration", type=float, default=0.1)
+    ap.add_argument("--rounds", type=int, default=5, help="alternating rounds of direct loop and core runs")
     args = ap.parse_args()
     timed_run(["solver.dt_s=1e-5", "solver.duration_s=0.001"])  # compile / load the kernel cache
-    direct_us = direct_loop_us_per_step()
-    print(f"direct loop (2 sparse LU solves + K, C products per step, full FE): {direct_us:.1f} us/step here "
-          f"(issue's machine: {ISSUE_DIRECT_LOOP_US:.0f}); machine factor {direct_us / ISSUE_DIRECT_LOOP_US:.2f}",
-          flush=True)
-    rows = {}
-    for dt in ("1e-5", "1e-6"):
-        summary, cpu = timed_run([f"solver.dt_s={dt}", f"solver.duration_s={args.duration}"])
-        rows[dt] = summary
-        us = cpu / summary['steps'] * 1e6
-        rtf = summary['sim_time_s'] / cpu
-        print(f"dt {dt}: {summary['steps']} steps, {us:.1f} us/step, "
-              f"real-time factor {rtf:.3f} here (CPU), {rtf * direct_us / ISSUE_DIRECT_LOOP_US:.3f} scaled to the "
-              f"issue's machine; speed-up over the direct loop {direct_us / us:.1f}x; "
-              f"peak force {summary['peak_contact_force_n'] / 1e3:.1f} kN, "
-              f"{summary['dofs']} DOFs", flush=True)
-    ref = rows["1e-6"]["peak_contact_force_n"]
-    print(f"peak force at dt 1e-5 vs 1e-6: {100 * (rows['1e-5']['peak_contact_force_n'] / ref - 1):+.2f} %")
+    dts = ("1e-5", "1e-6")
+    direct, core, summaries = [], {dt: [] for dt in dts}, {}
+    for r in range(args.rounds):
+        direct.append(direct_loop_us_per_step(n_steps=2000, repeats=1))
+        for dt in dts:
+            summary, cpu = timed_run([f"solver.dt_s={dt}", f"solver.duration_s={args.duration}"])
+            summaries[dt] = summary
+            core[dt].append(cpu / summary["steps"] * 1e6)
+        print(f"round {r + 1}: direct loop {direct[-1]:.0f} us/step, core "
+              + ", ".join(f"dt {dt} {core[dt][-1]:.1f} us/step" for dt in dts), flush=True)
+    direct_us = min(direct)
+    print(f"direct loop (2 sparse LU solves + K, C products per step, full FE): {direct_us:.1f} us/step here, "
+          f"fastest of {args.rounds} (issue's machine: {ISSUE_DIRECT_LOOP_US:.0f}); machine factor "
+          f"{direct_us / ISSUE_DIRECT_LOOP_US:.2f}", flush=True)
+    for dt in dts:
+        summary, us = summaries[dt], min(core[dt])
+        rtf = float(dt) / (us * 1e-6)
+        ratios = [d / c for d, c in zip(direct, core[dt])]
+        print(f"dt {dt}: {summary['steps']} steps, {us:.1f} us/step (fastest round), real-time factor {rtf:.3f} here, "
+              f"{rtf * direct_us / ISSUE_DIRECT_LOOP_US:.3f} scaled to the issue's machine (target "
+              f"{1.0 if dt == '1e-5' else 0.1:g}); speed-up over the direct loop {direct_us / us:.1f}x (target 17x; "
+              f"per round {min(ratios):.1f}-{max(ratios):.1f}x, median {statistics.median(ratios):.1f}x); "
+              f"peak force {summary['peak_contact_force_n'] / 1e3:.2f} kN, {summary['dofs']} DOFs", flush=True)
+    ref = summaries["1e-6"]["peak_contact_force_n"]
+    print(f"peak force at dt 1e-5 vs 1e-6: {100 * (summaries['1e-5']['peak_contact_force_n'] / ref - 1):+.2f} % (target 1 %)")
     full, cpu_full = timed_run(["solver.dt_s=1e-5", f"solver.duration_s={args.duration}", "track.reduction=none"])
     print(f"full FE (no reduction), dt 1e-5: {cpu_full / full['steps'] * 1e6:.1f} us/step, {full['dofs']} DOFs, "
-          f"peak {full['peak_contact_force_n'] / 1e3:.1f} kN "
-          f"({100 * (rows['1e-5']['peak_contact_force_n'] / full['peak_contact_force_n'] - 1):+.3f} % reduced vs full)")
+          f"peak {full['peak_contact_force_n'] / 1e3:.2f} kN "
+          f"({100 * (summaries['1e-5']['peak_contact_force_n'] / full['peak_contact_force_n'] - 1):+.3f} % reduced vs full)")
     if args.long > 0:
         sim = Simulation(load_scenario(None, ["solver.dt_s=1e-5", "wheel.flats=[]", f"solver.duration_s={args.long}"]))
         steps_per_second = int(round(1.0 / sim.dt_s))

@@ -159,15 +159,15 @@ INDEX = np.uint64
 
 
 def _split_lu(lu):
-    """SuperLU factors as CSR arrays with the diagonals taken out, for the kernel."""
+    """SuperLU factors as CSR arrays with the diagonals taken out (U's as reciprocals), for the kernel."""
     lower = sp.csr_matrix(sp.tril(lu.L, k=-1))
     upper_full = lu.U.tocsr()
-    udiag = upper_full.diagonal().copy()
+    uinv = 1.0 / upper_full.diagonal()
     upper = sp.csr_matrix(sp.triu(upper_full, k=1))
     for m in (lower, upper):
         m.sort_indices()
     return (lower.indptr.astype(INDEX), lower.indices.astype(INDEX), lower.data,
-            upper.indptr.astype(INDEX), upper.indices.astype(INDEX), upper.data, udiag,
+            upper.indptr.astype(INDEX), upper.indices.astype(INDEX), upper.data, uinv,
             lu.perm_r.astype(INDEX), lu.perm_c.astype(INDEX))
 
 
