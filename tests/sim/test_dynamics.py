@@ -44,6 +44,14 @@ def test_flat_unloads_then_hits(flat_run):
     assert summary["peak_sleeper_acceleration_g"] > 10
 
 
+def test_newton_takes_one_iteration_a_step_in_contact(flat_run):
+    # Newton starts from the previous step's local forces; from the free response it took two.
+    _, block, summary = flat_run
+    assert summary["newton_iterations_mean"] <= 1.0
+    assert summary["newton_iterations_max"] <= 2
+    assert (block.newton_iterations[block.contact_normal_force_n[:, 0] > 0] == 1).mean() > 0.95
+
+
 def test_round_wheel_rolls_at_static_load():
     sim, block, summary = run_quick("wheel.flats=[]", "solver.duration_s=0.06")  # about 3 window shifts
     force = block.contact_normal_force_n[:, 0]
