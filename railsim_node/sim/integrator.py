@@ -31,6 +31,10 @@ S_PEAK_F, S_PEAK_F_T, S_SUM_F, S_LOSS_START, S_LOSS_LONGEST, S_PEAK_W, S_LOSS_TO
 G_PEAK_SLEEPER_A, G_PEAK_SLEEPER_A_T, G_NEWTON_TOTAL, G_NEWTON_MAX, G_FIELDS = range(5)
 
 STATUS_OK, STATUS_NEWTON_FAILED = 0, 1
+# Index arrays the hot loops gather through are unsigned: numba checks every signed index for
+# Python's negative wraparound, which doubled the cost of the K, C product and made the LU
+# substitution 40 % slower (bench: 10.4 -> 5.0 us and 11.5 -> 8.0 us a call, same results).
+INDEX = np.uint64
 MAX_LOCAL = 256
 CANDIDATE_GAP_M = 1e-3
 
@@ -58,10 +62,10 @@ def lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_r, perm_c, b, work, 
     """x = A^-1 b from SuperLU factors Pr A Pc = L U, given row-wise (CSR) with L's unit
     diagonal taken out and U's diagonal as reciprocals (uinv). Row-wise substitution accumulates
     in a register and writes each unknown once. Every index, loop counters included, is unsigned
-    (see simulation.INDEX); with the reciprocals instead of a division on the dependency chain the
+    (see INDEX); with the reciprocals instead of a division on the dependency chain the
     call went from 7.1 to 5.8 us (434 DOFs, isolated)."""
-    n = np.uint64(b.size)
-    one = np.uint64(1)
+    n = INDEX(b.size)
+    one = INDEX(1)
     for i in range(n):
         work[perm_r[i]] = b[i]
     for i in range(n):
@@ -445,13 +449,13 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
     ustar = np.empty(n)
     work = np.empty(n)
     loc_of = np.full(n, -1, dtype=np.int64)
-    loc_dofs = np.empty(MAX_LOCAL, dtype=np.uint64)  # unsigned: see simulation.INDEX
+    loc_dofs = np.empty(MAX_LOCAL, dtype=INDEX)
     sec_n = np.empty((n_w, n_sec, 4))
     sec_base = np.empty((n_w, n_sec))
     sec_tread = np.empty((n_w, n_sec))
-    sec_loc = np.empty((n_w, n_sec, 5), dtype=np.uint64)
+    sec_loc = np.empty((n_w, n_sec, 5), dtype=INDEX)
     cand = np.zeros((n_w, n_sec), dtype=np.bool_)
-    cand_idx = np.empty((n_w, n_sec), dtype=np.uint64)
+    cand_idx = np.empty((n_w, n_sec), dtype=INDEX)
     n_cand = np.zeros(n_w, dtype=np.int64)
     bounds = np.zeros(n_w + 2, dtype=np.int64)
     # The m x m matrices of the local set live in flat buffers reshaped to m x m each step: with a

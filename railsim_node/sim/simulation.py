@@ -152,10 +152,7 @@ class SimState:
     last_normal_n: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
-# Index arrays handed to the kernel's hot loops are unsigned: numba checks every signed index
-# for Python's negative wraparound, which doubled the cost of the K, C product and made the LU
-# substitution 40 % slower (bench: 10.4 -> 5.0 us and 11.5 -> 8.0 us a call, same results).
-INDEX = np.uint64
+INDEX = ker.INDEX
 
 
 def _split_lu(lu):
