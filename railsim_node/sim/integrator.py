@@ -31,6 +31,9 @@ S_PEAK_F, S_PEAK_F_T, S_SUM_F, S_LOSS_START, S_LOSS_LONGEST, S_PEAK_W, S_LOSS_TO
 G_PEAK_SLEEPER_A, G_PEAK_SLEEPER_A_T, G_NEWTON_TOTAL, G_NEWTON_MAX, G_FIELDS = range(5)
 
 STATUS_OK, STATUS_NEWTON_FAILED = 0, 1
+# The kernels allocate nothing (run_steps gets its work arrays from `scratch_buffers`), so they are
+# compiled without numba's runtime (_nrt=False): with it, every array argument of every call and
+# every view was reference-counted with atomic operations, 11 % of a dt 1e-5 step (perf profile).
 # Index arrays the hot loops gather through are unsigned: numba checks every signed index for
 # Python's negative wraparound, which doubled the cost of the K, C product and made the LU
 # substitution 40 % slower (bench: 10.4 -> 5.0 us and 11.5 -> 8.0 us a call, same results).
@@ -48,7 +51,7 @@ def hht_coefficients(dt, alpha):
                      gamma, alpha, dt])
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def csr_matvec_add(indptr, indices, data, x, out, scale):
     for i in range(out.size):
         acc = 0.0
@@ -57,7 +60,7 @@ def csr_matvec_add(indptr, indices, data, x, out, scale):
         out[i] += scale * acc
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_r, perm_c, b, work, x):
     """x = A^-1 b from SuperLU factors Pr A Pc = L U, given row-wise (CSR) with L's unit
     diagonal taken out and U's diagonal as reciprocals (uinv). Row-wise substitution accumulates
@@ -83,7 +86,7 @@ def lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_r, perm_c, b, work, 
         x[i] = work[perm_c[i]]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def kc_matvec_sub(indptr, indices, k_val, c_val, p, q, out):
     """out -= K p + C q, with C stored on K's sparsity pattern (one pass over both)."""
     for i in range(out.size):
@@ -110,7 +113,7 @@ def shape4(xi, h, phi, out):
     out[0], out[1], out[2], out[3] = shape_values(xi, h, phi)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def rail_field_at(x, h, phi, rail_w, rail_t, field):
     """Beam field (displacement, velocity or acceleration vector) at window position x."""
     n_el = rail_w.size - 1
@@ -131,7 +134,7 @@ def surface_at(x_world, surf, surf_origin, surf_dx):
     return (1.0 - f) * surf[i] + f * surf[i + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def prepare_local(ufree, wheel_x, wheel_theta, window_origin, sections, tread_floor, tables, radii,
                   contact_dof, h, phi, rail_w, rail_t, surf, surf_origin, surf_dx, surf_max, gap_limit,
                   gap_r, gap_s, loc_of, loc_dofs, sec_n, sec_base, sec_tread, sec_loc, cand,
@@ -216,13 +219,13 @@ def prepare_local(ufree, wheel_x, wheel_theta, window_origin, sections, tread_fl
     return m
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def clear_local(m, loc_of, loc_dofs):
     for j in range(m):
         loc_of[loc_dofs[j]] = -1
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand, wheel_par, dt, static,
                  gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn,
                  loc_of, phi_out, jac_out, delta_out, force_out, with_jac=True):
@@ -300,7 +303,7 @@ def local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand, w
         jac_out[ls, lr] -= dcorr
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def dense_solve(a, b, lo, m):
     """Solve a[lo:m, lo:m] x = b[lo:m] in place by Gaussian elimination with partial pivoting."""
     for k in range(lo, m):
@@ -340,7 +343,7 @@ def _residual(y, ystar, G, scale, phi, m, out):
     return worst
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand,
                  wheel_par, dt, static, gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn,
                  loc_of, y, phi, jac, delta_out, force_out, resid, jmat, ytry, step, bounds):
@@ -404,8 +407,9 @@ def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, de
     return -1
 
 
-@njit(cache=True)
-def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads, recording, outputs, stats):
+@njit(cache=True, _nrt=False)
+def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads, recording, outputs, stats,
+              scratch):
     """Advance up to n_steps, stopping early once the leading wheel reaches x_shift.
 
     The arguments are tuples, grouped as `Simulation._kernel_args` builds them: solver (HHT
@@ -413,7 +417,7 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
     factors), state (u, v, a, f_nl, updated in place), rail (element length, shear parameter,
     DOF maps), wheels (kinematics and contact data, updated in place), surface (the rail-top
     table), pads (hanging sleepers), recording (what to sample how often), outputs (buffers),
-    stats (running statistics, updated in place).
+    stats (running statistics, updated in place), scratch (work arrays from `scratch_buffers`).
 
     Samples every out_every steps go to out_*; every field_every steps (0: never) the displacement
     of field_dofs and each wheel's (world x, angle, normal force) go to out_field*; every
@@ -437,43 +441,13 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
     c0, c1, c2, c3, c4, c5, gamma, alpha, dt = (coef[0], coef[1], coef[2], coef[3], coef[4],
                                                 coef[5], coef[6], coef[7], coef[8])
     scale = 1.0 + alpha
-    b = np.empty(n)
-    p = np.empty(n)
-    q = np.empty(n)
-    upred = np.empty(n)
-    vpred = np.empty(n)
+    (b, p, q, upred, vpred, ustar, work, loc_of, loc_dofs, sec_n, sec_base, sec_tread, sec_loc, cand, cand_idx,
+     n_cand, bounds, g_buf, ystar, y, phi, jac_buf, jmat_buf, resid, ytry, nstep, delta_now, force_now, gap_dn,
+     gap_vn, prev_dofs) = scratch
     beta_dt2 = 1.0 / c0
     lu_cost = lval.size + uval.size + 3 * n
     pred_a = dt * dt * 0.5 - beta_dt2
     pred_v = dt * (1.0 - gamma)
-    ustar = np.empty(n)
-    work = np.empty(n)
-    loc_of = np.full(n, -1, dtype=np.int64)
-    loc_dofs = np.empty(MAX_LOCAL, dtype=INDEX)
-    sec_n = np.empty((n_w, n_sec, 4))
-    sec_base = np.empty((n_w, n_sec))
-    sec_tread = np.empty((n_w, n_sec))
-    sec_loc = np.empty((n_w, n_sec, 5), dtype=INDEX)
-    cand = np.zeros((n_w, n_sec), dtype=np.bool_)
-    cand_idx = np.empty((n_w, n_sec), dtype=INDEX)
-    n_cand = np.zeros(n_w, dtype=np.int64)
-    bounds = np.zeros(n_w + 2, dtype=np.int64)
-    # The m x m matrices of the local set live in flat buffers reshaped to m x m each step: with a
-    # fixed MAX_LOCAL row stride their few used rows fell into the same cache sets.
-    g_buf = np.empty(MAX_LOCAL * MAX_LOCAL)
-    ystar = np.empty(MAX_LOCAL)
-    y = np.empty(MAX_LOCAL)
-    phi = np.empty(MAX_LOCAL)
-    jac_buf = np.empty(MAX_LOCAL * MAX_LOCAL)
-    jmat_buf = np.empty(MAX_LOCAL * MAX_LOCAL)
-    resid = np.empty(MAX_LOCAL)
-    ytry = np.empty(MAX_LOCAL)
-    nstep = np.empty(MAX_LOCAL)
-    delta_now = np.empty((n_w, n_sec))
-    force_now = np.empty((n_w, n_sec))
-    gap_dn = np.empty(gap_r.size)
-    gap_vn = np.empty(gap_r.size)
-    prev_dofs = np.empty(MAX_LOCAL, dtype=np.int64)
     n_prev = 0
     n_out = 0
     n_field = 0
@@ -551,10 +525,10 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
                 u[i] = ustar[i]
             for j in range(m):
                 if phi[j] != 0.0:
-                    col = cols[col_slot[loc_dofs[j]]]
+                    slot = col_slot[loc_dofs[j]]
                     f = scale * phi[j]
                     for i in range(n):
-                        u[i] += f * col[i]
+                        u[i] += f * cols[slot, i]
         else:
             for j in range(m):
                 b[loc_dofs[j]] += scale * phi[j]
@@ -665,3 +639,23 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
             csr_matvec_add(probe_a[0], probe_a[1], probe_a[2], a, out_probe[n_probe], 1.0)
             n_probe += 1
     return n_steps, n_out, n_field, n_probe, STATUS_OK
+
+
+def scratch_buffers(n_dofs: int, n_wheels: int, n_sections: int, n_gaps: int) -> tuple:
+    """Work arrays of `run_steps`, allocated once per simulation (in its unpacking order).
+
+    The m x m matrices of the local set (G, the Jacobian, the Newton matrix) live in flat buffers
+    that run_steps views as m x m each step: with a fixed MAX_LOCAL row stride their few used rows
+    fell into the same cache sets."""
+    def f(*shape):
+        return np.empty(shape)
+    per_section = (n_wheels, n_sections)
+    return (f(n_dofs), f(n_dofs), f(n_dofs), f(n_dofs), f(n_dofs), f(n_dofs), f(n_dofs),
+            np.full(n_dofs, -1, dtype=np.int64),  # loc_of: -1 = not in the local set (clear_local restores it)
+            np.empty(MAX_LOCAL, dtype=INDEX), f(*per_section, 4), f(*per_section), f(*per_section),
+            np.empty((*per_section, 5), dtype=INDEX), np.zeros(per_section, dtype=np.bool_),
+            np.empty(per_section, dtype=INDEX), np.zeros(n_wheels, dtype=np.int64),
+            np.zeros(n_wheels + 2, dtype=np.int64), f(MAX_LOCAL * MAX_LOCAL), f(MAX_LOCAL), f(MAX_LOCAL),
+            f(MAX_LOCAL), f(MAX_LOCAL * MAX_LOCAL), f(MAX_LOCAL * MAX_LOCAL), f(MAX_LOCAL), f(MAX_LOCAL),
+            f(MAX_LOCAL), f(*per_section), f(*per_section), f(n_gaps), f(n_gaps),
+            np.empty(MAX_LOCAL, dtype=np.int64))

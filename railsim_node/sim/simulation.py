@@ -313,6 +313,8 @@ class Simulation:
         self.lu_nnz = int(lu.L.nnz + lu.U.nnz)
         self._model_args = (*_shared_pattern(sys_.stiffness, sys_.damping), *self._lu_arrays, self._cols,
                             self._col_slot, self._load)
+        self._scratch = ker.scratch_buffers(sys_.n_dofs, self.n_wheels, self.sections_m.size,
+                                            len(self.scenario.track.gap_sleepers))
         self._solver_args = (self._coef, self.scenario.solver.newton_tol_m, self.scenario.solver.newton_max_iter)
         self._rail_args = (sys_.element_m, sys_.element.shear_parameter, dofs.rail_w, dofs.rail_theta, dofs.sleeper)
 
@@ -525,7 +527,7 @@ class Simulation:
                 (gap_r, gap_s, gap_g, pad.stiffness_n_m, pad.damping_n_s_m),
                 (self._obs_dofs(st.window_origin_m), self.out_every, self._field_dofs, self.field_every,
                  *probe_rows, self.probe_every, sys_.dofs.chain),
-                (*views, *views_f, *views_p), (st.stats_w, st.stats_g))
+                (*views, *views_f, *views_p), (st.stats_w, st.stats_g), self._scratch)
             st.steps += k
             done += k
             written += n_out
