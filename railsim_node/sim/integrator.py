@@ -61,18 +61,17 @@ def csr_matvec_add(indptr, indices, data, x, out, scale):
 
 
 @njit(cache=True, _nrt=False)
-def lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_r, perm_c, b, work, x):
-    """x = A^-1 b from SuperLU factors Pr A Pc = L U, given row-wise (CSR) with L's unit
-    diagonal taken out and U's diagonal as reciprocals (uinv). Row-wise substitution accumulates
-    in a register and writes each unknown once. Every index, loop counters included, is unsigned
-    (see INDEX); with the reciprocals instead of a division on the dependency chain the
-    call went from 7.1 to 5.8 us (434 DOFs, isolated)."""
-    n = INDEX(b.size)
+def lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_c, rhs, offset, work, x):
+    """x = A^-1 b + offset from SuperLU factors Pr A Pc = L U, given row-wise (CSR) with L's unit
+    diagonal taken out and U's diagonal as reciprocals (uinv). rhs holds b already in L's row
+    order (rhs[perm_r[i]] = b[i], as `kc_rhs` writes it) and is left as it is. Row-wise
+    substitution accumulates in a register and writes each unknown once. Every index, loop
+    counters included, is unsigned (see INDEX); with the reciprocals instead of a division on the
+    dependency chain the call went from 7.1 to 5.8 us (434 DOFs, isolated)."""
+    n = INDEX(rhs.size)
     one = INDEX(1)
     for i in range(n):
-        work[perm_r[i]] = b[i]
-    for i in range(n):
-        acc = work[i]
+        acc = rhs[i]
         for k in range(lptr[i], lptr[i + one]):
             acc -= lval[k] * work[lidx[k]]
         work[i] = acc
@@ -83,18 +82,20 @@ def lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_r, perm_c, b, work, 
             acc -= uval[k] * work[uidx[k]]
         work[i] = acc * uinv[i]
     for i in range(n):
-        x[i] = work[perm_c[i]]
+        x[i] = work[perm_c[i]] + offset[i]
 
 
 @njit(cache=True, _nrt=False)
-def kc_matvec_sub(indptr, indices, k_val, c_val, p, q, out):
-    """out -= K p + C q, with C stored on K's sparsity pattern (one pass over both)."""
-    for i in range(out.size):
+def kc_rhs(indptr, indices, k_val, c_val, p, q, load, fnl, alpha, perm_r, rhs):
+    """rhs[perm_r[i]] = load_i - alpha fnl_i - (K p + C q)_i: the free response's right-hand side,
+    written straight into the LU's row order (no separate permutation pass), with C stored on K's
+    sparsity pattern (one pass over both)."""
+    for i in range(load.size):
         acc = 0.0
         for j in range(indptr[i], indptr[i + 1]):
             col = indices[j]
             acc += k_val[j] * p[col] + c_val[j] * q[col]
-        out[i] -= acc
+        rhs[perm_r[i]] = (load[i] - alpha * fnl[i]) - acc
 
 
 @njit(cache=True, inline="always")
@@ -472,11 +473,8 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
             vpred[i] = vt
             p[i] = scale * ut - alpha * u[i]
             q[i] = scale * vt - alpha * v[i]
-            b[i] = load[i] - alpha * fnl[i]
-        kc_matvec_sub(kc_ptr, kc_idx, k_val, c_val, p, q, b)
-        lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_r, perm_c, b, work, ustar)
-        for i in range(n):
-            ustar[i] += upred[i]
+        kc_rhs(kc_ptr, kc_idx, k_val, c_val, p, q, load, fnl, alpha, perm_r, b)
+        lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_c, b, upred, work, ustar)
         # Kinematics of the wheels at t_{n+1}.
         for w in range(n_w):
             wheel_x[w] += speed[w] * dt
@@ -531,10 +529,8 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
                         u[i] += f * cols[slot, i]
         else:
             for j in range(m):
-                b[loc_dofs[j]] += scale * phi[j]
-            lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_r, perm_c, b, work, u)
-            for i in range(n):
-                u[i] += upred[i]
+                b[perm_r[loc_dofs[j]]] += scale * phi[j]
+            lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_c, b, upred, work, u)
         for i in range(n):
             a[i] = c0 * (u[i] - upred[i])
             v[i] = vpred[i] + gamma * dt * a[i]

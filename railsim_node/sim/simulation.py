@@ -239,6 +239,7 @@ class Simulation:
         self._probe_matrices = ProbeMatrices(self.probes, self.system, self.track,
                                              rail.youngs_modulus_pa * rail.second_moment_m4,
                                              sc.track.pad.stiffness_n_m, sc.track.pad.damping_n_s_m)
+        self._window_cache = None
         self.state = self._static_state()
         self.static_rail_deflection_m = self._rail_deflection_now()
         self._initial_state = self._copy_state(self.state)
@@ -342,6 +343,15 @@ class Simulation:
             if 0 <= k < len(dofs.sleeper):
                 out[i] = [dofs.sleeper[k], *dofs.soil[k]]
         return out
+
+    def _window_args(self, origin: float):
+        """The kernel's arguments that depend on where the window is (hanging-sleeper pads, observed
+        sleepers, probe rows), built once per window position: building them cost more than 100
+        steps at dt 1e-5 on every call of step()."""
+        if self._window_cache is None or self._window_cache[0] != origin:
+            probe_rows = tuple(_csr(m) for m in self._probe_matrices.build(origin))
+            self._window_cache = (origin, (self._gap_arrays(origin), self._obs_dofs(origin), probe_rows))
+        return self._window_cache[1]
 
     def _gap_arrays(self, origin: float):
         dofs = self.system.dofs
@@ -511,11 +521,10 @@ class Simulation:
             if st.wheel_x.max() >= self._x_lo + sys_.bay_m:
                 self._shift()
             self._cover_surface(st.window_origin_m, st.wheel_x)
-            gap_r, gap_s, gap_g = self._gap_arrays(st.window_origin_m)
+            (gap_r, gap_s, gap_g), obs_dofs, probe_rows = self._window_args(st.window_origin_m)
             views = [a[written:] for a in out]
             views_f = [a[written_f:] for a in out_f]
             views_p = [a[written_p:] for a in out_p]
-            probe_rows = [_csr(m) for m in self._probe_matrices.build(st.window_origin_m)]
             k, n_out, n_f, n_p, status = ker.run_steps(
                 n_steps - done, st.steps, self._solver_args, self._model_args, (st.u, st.v, st.a, st.fnl),
                 self._rail_args,
@@ -525,7 +534,7 @@ class Simulation:
                 (self._surface.values_m, self._surface.origin_m, self._surface.spacing_m, self._surface.max_m,
                  self._gap_limit_m),
                 (gap_r, gap_s, gap_g, pad.stiffness_n_m, pad.damping_n_s_m),
-                (self._obs_dofs(st.window_origin_m), self.out_every, self._field_dofs, self.field_every,
+                (obs_dofs, self.out_every, self._field_dofs, self.field_every,
                  *probe_rows, self.probe_every, sys_.dofs.chain),
                 (*views, *views_f, *views_p), (st.stats_w, st.stats_g), self._scratch)
             st.steps += k
