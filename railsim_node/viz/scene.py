@@ -577,6 +577,16 @@ def _listening(host: str, port: int) -> bool:
         return False
 
 
+def _group_alive(group: int) -> bool:
+    import os
+
+    try:
+        os.killpg(group, 0)
+    except ProcessLookupError:
+        return False
+    return True
+
+
 def spawn_viewer(port: int, bind: str = "127.0.0.1") -> "Viewer | None":
     """A native viewer for live watching, left running after the run (like rr.spawn). If something
     already listens on the port (a viewer the user opened), stream to that one instead."""
@@ -613,9 +623,11 @@ class Viewer:
             args.append("--headless")
         env = dict(os.environ, RERUN_APP_ONLY="true")
         env.setdefault("XDG_RUNTIME_DIR", "/tmp")
+        # Its own session and process group: the `rerun` executable is a launcher that forks the
+        # viewer as a child, so stop() has to signal the group (terminating the launcher alone
+        # left every headless viewer running, 350 MB each). A spawned window outlives our process.
         self.process = subprocess.Popen(args, env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                        stderr=subprocess.PIPE if headless else None,
-                                        start_new_session=not headless)
+                                        stderr=subprocess.PIPE if headless else None, start_new_session=True)
         host = "127.0.0.1" if bind in ("0.0.0.0", "::") else bind
         self.url = f"rerun+http://{host}:{self.port}/proxy"
         deadline = time.monotonic() + timeout_s
@@ -643,15 +655,33 @@ class Viewer:
         return self._client
 
     def stop(self) -> None:
-        if self.process.poll() is None:
-            self.process.terminate()
+        """Stop the viewer: its whole process group (launcher and viewer), SIGTERM, then SIGKILL
+        for what is still there after 5 s."""
+        import os
+        import signal
+
+        group = self.process.pid  # start_new_session: the group id is the launcher's pid
+        for sig in (signal.SIGTERM, signal.SIGKILL):
             try:
-                self.process.wait(timeout=5)
-            except Exception:
-                self.process.kill()
-                self.process.wait(timeout=5)
+                os.killpg(group, sig)
+            except ProcessLookupError:
+                break  # the whole group is gone
+            if self._group_ends_within(group, 5.0):
+                break
+        self.process.poll()
         if self.process.stderr:
             self.process.stderr.close()
+
+    def _group_ends_within(self, group: int, timeout_s: float) -> bool:
+        import time
+
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            self.process.poll()  # reap the launcher: a zombie still counts as a group member
+            if not _group_alive(group):
+                return True
+            time.sleep(0.05)
+        return False
 
     def __enter__(self) -> "Viewer":
         return self

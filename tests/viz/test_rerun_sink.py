@@ -150,6 +150,36 @@ def test_connect_streams_to_a_running_viewer(short_scenario, tmp_path):
     verify(tmp_path / "c.rrd")
 
 
+def _group_members(group: int) -> list[int]:
+    """Live processes (not zombies) in process group `group`, from /proc."""
+    import os
+
+    members = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue  # ended while we looked
+        if fields[0] != "Z" and int(fields[2]) == group:
+            members.append(int(entry))
+    return members
+
+
+def test_viewer_stop_leaves_no_process():
+    """The rerun executable forks the viewer; stop() ends both (it used to leave the viewer)."""
+    try:
+        viewer = scene.Viewer(headless=True, window_size=(320, 240))
+    except RuntimeError as exc:  # pragma: no cover - machines without any Vulkan
+        pytest.skip(f"no headless viewer here: {exc}")
+    group = viewer.process.pid
+    with viewer:
+        assert len(_group_members(group)) >= 2, "expected the launcher and the viewer it starts"
+    assert _group_members(group) == []
+
+
 def test_serve_on_a_busy_port_is_a_clear_error(short_scenario):
     import socket
 
