@@ -29,6 +29,13 @@ import math
 
 import numpy as np
 from numba import njit
+
+# Floating-point options of every compiled kernel: fused multiply-add only (no reassociation, no
+# assumptions about NaN or infinity). The sums stay in the order written; each a * b + c is rounded
+# once instead of twice. A/B against separate multiply and add: 4-9 % faster a step, results the
+# same to 1e-9 relative (histories of the paper case at dt 1e-5 and 1e-6). Reassociation ("reassoc") made numba vectorise the short sparse rows and
+# doubled the step.
+FMA = {"contract"}
 from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
@@ -89,7 +96,7 @@ def creep_force_n(normal_force_n, creepage, friction_coefficient, creep_saturati
 
 # --- kernels ----------------------------------------------------------------------------------
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FMA)
 def table_radius(table, radius, phi):
     # Wrap by floor, not by %: numba's float modulo calls fmod, a third of the tread lookup's cost.
     turns = phi * (0.5 / math.pi)
@@ -101,7 +108,7 @@ def table_radius(table, radius, phi):
     return radius + (1.0 - frac) * table[i] + frac * table[i + 1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FMA)
 def tread_height(table, radius, theta, s):
     """Height e(s) of the tread above the round wheel's lowest point, at horizontal offset s.
 

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from .contact import tread_height
+from .contact import FMA, tread_height
 
 # Output layout of the per-wheel sample array.
 W_NORMAL, W_TANGENTIAL, W_PENETRATION, W_RAIL_W, W_RAIL_V, W_RAIL_A, W_X, W_THETA, W_OMEGA, \
@@ -42,7 +42,7 @@ MAX_LOCAL = 256
 CANDIDATE_GAP_M = 1e-3
 
 
-@njit(cache=True)
+@njit(cache=True, fastmath=FMA)
 def hht_coefficients(dt, alpha):
     beta = (1.0 - alpha) ** 2 / 4.0
     gamma = 0.5 - alpha
@@ -51,7 +51,7 @@ def hht_coefficients(dt, alpha):
                      gamma, alpha, dt])
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FMA)
 def csr_matvec_add(indptr, indices, data, x, out, scale):
     for i in range(out.size):
         acc = 0.0
@@ -60,7 +60,7 @@ def csr_matvec_add(indptr, indices, data, x, out, scale):
         out[i] += scale * acc
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FMA)
 def lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_c, rhs, offset, work, x):
     """x = A^-1 b + offset from SuperLU factors Pr A Pc = L U, given row-wise (CSR) with L's unit
     diagonal taken out and U's diagonal as reciprocals (uinv). rhs holds b already in L's row
@@ -85,7 +85,7 @@ def lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_c, rhs, offset, work
         x[i] = work[perm_c[i]] + offset[i]
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FMA)
 def kc_rhs(indptr, indices, k_val, c_val, p, q, load, fnl, alpha, perm_r, rhs):
     """rhs[perm_r[i]] = load_i - alpha fnl_i - (K p + C q)_i: the free response's right-hand side,
     written straight into the LU's row order (no separate permutation pass), with C stored on K's
@@ -98,7 +98,7 @@ def kc_rhs(indptr, indices, k_val, c_val, p, q, load, fnl, alpha, perm_r, rhs):
         rhs[perm_r[i]] = (load[i] - alpha * fnl[i]) - acc
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FMA)
 def shape_values(xi, h, phi):
     """Hermite shape functions (w1, theta1, w2, theta2) of a beam element with shear parameter phi
     at xi = x / h in [0, 1], as a tuple (no array to allocate in the hot loop)."""
@@ -109,12 +109,12 @@ def shape_values(xi, h, phi):
             s * h * (xi**3 - (1 - phi / 2) * xi**2 - (phi / 2) * xi))
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FMA)
 def shape4(xi, h, phi, out):
     out[0], out[1], out[2], out[3] = shape_values(xi, h, phi)
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FMA)
 def rail_field_at(x, h, phi, rail_w, rail_t, field):
     """Beam field (displacement, velocity or acceleration vector) at window position x."""
     n_el = rail_w.size - 1
@@ -125,7 +125,7 @@ def rail_field_at(x, h, phi, rail_w, rail_t, field):
     return n0 * field[rail_w[e]] + n1 * field[rail_t[e]] + n2 * field[rail_w[e + 1]] + n3 * field[rail_t[e + 1]]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FMA)
 def surface_at(x_world, surf, surf_origin, surf_dx):
     pos = (x_world - surf_origin) / surf_dx
     i = int(math.floor(pos))
@@ -135,7 +135,7 @@ def surface_at(x_world, surf, surf_origin, surf_dx):
     return (1.0 - f) * surf[i] + f * surf[i + 1]
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FMA)
 def prepare_local(ufree, wheel_x, wheel_theta, window_origin, sections, tread_floor, tables, radii,
                   contact_dof, h, phi, rail_w, rail_t, surf, surf_origin, surf_dx, surf_max, gap_limit,
                   gap_r, gap_s, loc_of, loc_dofs, sec_n, sec_base, sec_tread, sec_loc, cand,
@@ -220,13 +220,13 @@ def prepare_local(ufree, wheel_x, wheel_theta, window_origin, sections, tread_fl
     return m
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FMA)
 def clear_local(m, loc_of, loc_dofs):
     for j in range(m):
         loc_of[loc_dofs[j]] = -1
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FMA)
 def local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand, wheel_par, dt, static,
                  gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn,
                  loc_of, phi_out, jac_out, delta_out, force_out, with_jac=True):
@@ -304,7 +304,7 @@ def local_forces(y, m, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand, w
         jac_out[ls, lr] -= dcorr
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FMA)
 def dense_solve(a, b, lo, m):
     """Solve a[lo:m, lo:m] x = b[lo:m] in place by Gaussian elimination with partial pivoting."""
     for k in range(lo, m):
@@ -331,7 +331,7 @@ def dense_solve(a, b, lo, m):
         b[k] = acc / a[k, k]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", fastmath=FMA)
 def _residual(y, ystar, G, scale, phi, m, out):
     """out = y - ystar - scale G phi; returns its largest magnitude [m]."""
     worst = 0.0
@@ -344,7 +344,7 @@ def _residual(y, ystar, G, scale, phi, m, out):
     return worst
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FMA)
 def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, delta_prev, cand_idx, n_cand,
                  wheel_par, dt, static, gap_r, gap_s, gap_size, pad_k, pad_c, c1, gap_dn, gap_vn,
                  loc_of, y, phi, jac, delta_out, force_out, resid, jmat, ytry, step, bounds):
@@ -408,7 +408,7 @@ def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, de
     return -1
 
 
-@njit(cache=True, _nrt=False)
+@njit(cache=True, _nrt=False, fastmath=FMA)
 def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads, recording, outputs, stats,
               scratch):
     """Advance up to n_steps, stopping early once the leading wheel reaches x_shift.
