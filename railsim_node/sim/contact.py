@@ -29,18 +29,18 @@ import math
 
 import numpy as np
 from numba import njit
-
-# Floating-point options of every compiled kernel: fused multiply-add only (no reassociation, no
-# assumptions about NaN or infinity). The sums stay in the order written; each a * b + c is rounded
-# once instead of twice. A/B against separate multiply and add: 4-9 % faster a step, results the
-# same to 1e-9 relative (histories of the paper case at dt 1e-5 and 1e-6). Reassociation ("reassoc") made numba vectorise the short sparse rows and
-# doubled the step.
-FMA = {"contract"}
 from scipy.optimize import brentq
 from scipy.special import ellipe, ellipk
 
 from .params import ContactParams, RailParams, WheelParams
 from .wheel import TABLE_SIZE
+
+# Floating-point options of every compiled kernel: fused multiply-add only (no reassociation, no
+# assumptions about NaN or infinity). The sums stay in the order written; each a * b + c is rounded
+# once instead of twice. A/B against separate multiply and add: 4-9 % faster a step; the paper
+# case's histories at dt 1e-5 and 1e-6 are the same to 1e-9 relative. Reassociation ("reassoc")
+# made numba vectorise the short sparse rows and doubled the step.
+FMA = {"contract"}
 
 
 def effective_modulus_pa(wheel: WheelParams, rail: RailParams) -> float:
