@@ -17,6 +17,7 @@ Everything here is numba-compiled; `simulation.py` holds the Python side.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from numba import njit
@@ -418,7 +419,7 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
     factors), state (u, v, a, f_nl, updated in place), rail (element length, shear parameter,
     DOF maps), wheels (kinematics and contact data, updated in place), surface (the rail-top
     table), pads (hanging sleepers), recording (what to sample how often), outputs (buffers),
-    stats (running statistics, updated in place), scratch (work arrays from `scratch_buffers`).
+    stats (running statistics, updated in place), scratch (a `Scratch`, from `scratch_buffers`).
 
     Samples every out_every steps go to out_*; every field_every steps (0: never) the displacement
     of field_dofs and each wheel's (world x, angle, normal force) go to out_field*; every
@@ -637,21 +638,56 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
     return n_steps, n_out, n_field, n_probe, STATUS_OK
 
 
-def scratch_buffers(n_dofs: int, n_wheels: int, n_sections: int, n_gaps: int) -> tuple:
-    """Work arrays of `run_steps`, allocated once per simulation (in its unpacking order).
+class Scratch(NamedTuple):
+    """Work arrays of `run_steps` (its unpacking order), allocated once per simulation.
 
     The m x m matrices of the local set (G, the Jacobian, the Newton matrix) live in flat buffers
     that run_steps views as m x m each step: with a fixed MAX_LOCAL row stride their few used rows
     fell into the same cache sets."""
-    def f(*shape):
-        return np.empty(shape)
-    per_section = (n_wheels, n_sections)
-    return (f(n_dofs), f(n_dofs), f(n_dofs), f(n_dofs), f(n_dofs), f(n_dofs), f(n_dofs),
-            np.full(n_dofs, -1, dtype=np.int64),  # loc_of: -1 = not in the local set (clear_local restores it)
-            np.empty(MAX_LOCAL, dtype=INDEX), f(*per_section, 4), f(*per_section), f(*per_section),
-            np.empty((*per_section, 5), dtype=INDEX), np.zeros(per_section, dtype=np.bool_),
-            np.empty(per_section, dtype=INDEX), np.zeros(n_wheels, dtype=np.int64),
-            np.zeros(n_wheels + 2, dtype=np.int64), f(MAX_LOCAL * MAX_LOCAL), f(MAX_LOCAL), f(MAX_LOCAL),
-            f(MAX_LOCAL), f(MAX_LOCAL * MAX_LOCAL), f(MAX_LOCAL * MAX_LOCAL), f(MAX_LOCAL), f(MAX_LOCAL),
-            f(MAX_LOCAL), f(*per_section), f(*per_section), f(n_gaps), f(n_gaps),
-            np.empty(MAX_LOCAL, dtype=np.int64))
+
+    b: np.ndarray  # the free response's right-hand side, in the LU's row order
+    p: np.ndarray
+    q: np.ndarray
+    upred: np.ndarray
+    vpred: np.ndarray
+    ustar: np.ndarray
+    work: np.ndarray
+    loc_of: np.ndarray  # -1 = not in the local set (clear_local restores it)
+    loc_dofs: np.ndarray
+    sec_n: np.ndarray
+    sec_base: np.ndarray
+    sec_tread: np.ndarray
+    sec_loc: np.ndarray
+    cand: np.ndarray
+    cand_idx: np.ndarray
+    n_cand: np.ndarray
+    bounds: np.ndarray
+    g_buf: np.ndarray
+    ystar: np.ndarray
+    y: np.ndarray
+    phi: np.ndarray
+    jac_buf: np.ndarray
+    jmat_buf: np.ndarray
+    resid: np.ndarray
+    ytry: np.ndarray
+    nstep: np.ndarray
+    delta_now: np.ndarray
+    force_now: np.ndarray
+    gap_dn: np.ndarray
+    gap_vn: np.ndarray
+    prev_dofs: np.ndarray
+
+
+def scratch_buffers(n_dofs: int, n_wheels: int, n_sections: int, n_gaps: int) -> Scratch:
+    per_n = {name: np.empty(n_dofs) for name in ("b", "p", "q", "upred", "vpred", "ustar", "work")}
+    per_local = {name: np.empty(MAX_LOCAL) for name in ("ystar", "y", "phi", "resid", "ytry", "nstep")}
+    local_sq = {name: np.empty(MAX_LOCAL * MAX_LOCAL) for name in ("g_buf", "jac_buf", "jmat_buf")}
+    sec = (n_wheels, n_sections)
+    return Scratch(**per_n, **per_local, **local_sq,
+                   loc_of=np.full(n_dofs, -1, dtype=np.int64), loc_dofs=np.empty(MAX_LOCAL, dtype=INDEX),
+                   sec_n=np.empty((*sec, 4)), sec_base=np.empty(sec), sec_tread=np.empty(sec),
+                   sec_loc=np.empty((*sec, 5), dtype=INDEX), cand=np.zeros(sec, dtype=np.bool_),
+                   cand_idx=np.empty(sec, dtype=INDEX), n_cand=np.zeros(n_wheels, dtype=np.int64),
+                   bounds=np.zeros(n_wheels + 2, dtype=np.int64), delta_now=np.empty(sec),
+                   force_now=np.empty(sec), gap_dn=np.empty(n_gaps), gap_vn=np.empty(n_gaps),
+                   prev_dofs=np.empty(MAX_LOCAL, dtype=np.int64))

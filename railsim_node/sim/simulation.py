@@ -392,22 +392,17 @@ class Simulation:
     # --- static equilibrium -----------------------------------------------------------------
 
     def _local_geometry(self, u, wheel_x, wheel_theta, origin):
-        n_w, n_sec = self.n_wheels, self.sections_m.size
-        arr = dict(loc_of=np.full(self.system.n_dofs, -1, dtype=np.int64),
-                   loc_dofs=np.empty(ker.MAX_LOCAL, dtype=INDEX), sec_n=np.empty((n_w, n_sec, 4)),
-                   sec_base=np.empty((n_w, n_sec)), sec_tread=np.empty((n_w, n_sec)),
-                   sec_loc=np.empty((n_w, n_sec, 5), dtype=INDEX), cand=np.zeros((n_w, n_sec), dtype=np.bool_),
-                   delta_free=np.empty((n_w, n_sec)), cand_idx=np.empty((n_w, n_sec), dtype=INDEX),
-                   n_cand=np.zeros(n_w, dtype=np.int64), bounds=np.zeros(n_w + 2, dtype=np.int64))
+        """Contact geometry and local set for the static solve, in work arrays of its own."""
+        arr = ker.scratch_buffers(self.system.n_dofs, self.n_wheels, self.sections_m.size,
+                                  len(self.scenario.track.gap_sleepers))
         gap_r, gap_s, _ = self._gap_arrays(origin)
         dofs, sys_ = self.system.dofs, self.system
         m = ker.prepare_local(u, wheel_x, wheel_theta, origin, self.sections_m, self._tread_floor, self._tables,
                               self._radii, dofs.contact, sys_.element_m, sys_.element.shear_parameter,
                               dofs.rail_w, dofs.rail_theta, self._surface.values_m, self._surface.origin_m,
                               self._surface.spacing_m, self._surface.max_m, self._gap_limit_m, gap_r, gap_s,
-                              arr["loc_of"], arr["loc_dofs"], arr["sec_n"], arr["sec_base"], arr["sec_tread"],
-                              arr["sec_loc"], arr["cand"], arr["delta_free"], arr["cand_idx"],
-                              arr["n_cand"], arr["bounds"])
+                              arr.loc_of, arr.loc_dofs, arr.sec_n, arr.sec_base, arr.sec_tread, arr.sec_loc,
+                              arr.cand, arr.delta_now, arr.cand_idx, arr.n_cand, arr.bounds)
         return m, arr
 
     def _static_forces(self, u, m, arr, origin):
@@ -417,14 +412,14 @@ class Simulation:
         jac = np.zeros((ker.MAX_LOCAL, ker.MAX_LOCAL))
         delta = np.full((n_w, n_sec), -1.0)
         force = np.zeros((n_w, n_sec))
-        y = u[arr["loc_dofs"][:m]].copy()
+        y = u[arr.loc_dofs[:m]].copy()
         y = np.concatenate([y, np.zeros(ker.MAX_LOCAL - m)])
         zeros = np.zeros(gap_r.size)
         pad = self.scenario.track.pad
-        ker.local_forces(y, m, arr["sec_n"], arr["sec_base"], arr["sec_loc"], np.zeros((n_w, n_sec)),
-                         arr["cand_idx"], arr["n_cand"], self._wheel_par, 1.0, True,
+        ker.local_forces(y, m, arr.sec_n, arr.sec_base, arr.sec_loc, np.zeros((n_w, n_sec)),
+                         arr.cand_idx, arr.n_cand, self._wheel_par, 1.0, True,
                          gap_r, gap_s, gap_g, pad.stiffness_n_m, pad.damping_n_s_m, 0.0, zeros, zeros,
-                         arr["loc_of"], phi, jac, delta, force)
+                         arr.loc_of, phi, jac, delta, force)
         return phi[:m], jac[:m, :m], delta, force
 
     def _static_state(self) -> SimState:
@@ -434,7 +429,7 @@ class Simulation:
         origin = self._origin0
         u = self._static_guess()
         m, arr = self._local_geometry(u, self._wheel_x0, theta0, origin)
-        loc = arr["loc_dofs"][:m]
+        loc = arr.loc_dofs[:m]
         k = sys_.stiffness.tocsc()
         for _ in range(60):
             phi, jac, delta, force = self._static_forces(u, m, arr, origin)
@@ -449,7 +444,7 @@ class Simulation:
         else:
             raise SimulationError("static equilibrium: Newton did not converge in 60 iterations")
         phi, jac, delta, force = self._static_forces(u, m, arr, origin)
-        delta = np.where(arr["cand"], delta, arr["delta_free"])
+        delta = np.where(arr.cand, delta, arr.delta_now)
         fnl = np.zeros(sys_.n_dofs)
         fnl[loc] = phi
         st = SimState(u=u, v=np.zeros_like(u), a=np.zeros_like(u), fnl=fnl, wheel_x=self._wheel_x0.copy(),
