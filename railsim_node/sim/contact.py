@@ -109,6 +109,19 @@ def table_radius(table, radius, phi):
 
 
 @njit(cache=True, inline="always", fastmath=FMA)
+def asin_near_zero(x):
+    """asin(x): for |x| <= 0.15 (the paper case's sections reach 0.14) its Taylor series to x^17,
+    whose remainder is below 1e-17 relative there; math.asin beyond. Inline arithmetic instead of
+    a library call, which made the compiler save and restore every vector register around it in
+    the tread loop."""
+    if abs(x) > 0.15:
+        return math.asin(x)
+    x2 = x * x
+    return x * (1.0 + x2 * (1.0 / 6.0 + x2 * (3.0 / 40.0 + x2 * (5.0 / 112.0 + x2 * (35.0 / 1152.0 + x2 * (
+        63.0 / 2816.0 + x2 * (231.0 / 13312.0 + x2 * (143.0 / 10240.0 + x2 * (6435.0 / 557056.0)))))))))
+
+
+@njit(cache=True, inline="always", fastmath=FMA)
 def tread_height(table, radius, theta, s):
     """Height e(s) of the tread above the round wheel's lowest point, at horizontal offset s.
 
@@ -118,6 +131,6 @@ def tread_height(table, radius, theta, s):
     """
     psi = s / radius
     r = table_radius(table, radius, theta + psi)
-    psi = math.asin(min(1.0, s / r))
+    psi = asin_near_zero(min(1.0, s / r))
     r = table_radius(table, radius, theta + psi)
     return radius - math.sqrt(r * r - s * s)

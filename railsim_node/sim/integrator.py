@@ -22,6 +22,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .blocklu import INDEX, solve as lu_solve
 from .contact import FMA, tread_height
 
 # Output layout of the per-wheel sample array.
@@ -35,10 +36,9 @@ STATUS_OK, STATUS_NEWTON_FAILED = 0, 1
 # The kernels allocate nothing (run_steps gets its work arrays from `scratch_buffers`), so they are
 # compiled without numba's runtime (_nrt=False): with it, every array argument of every call and
 # every view was reference-counted with atomic operations, 11 % of a dt 1e-5 step (perf profile).
-# Index arrays the hot loops gather through are unsigned: numba checks every signed index for
-# Python's negative wraparound, which doubled the cost of the K, C product and made the LU
+# Index arrays the hot loops gather through are unsigned (INDEX): numba checks every signed index
+# for Python's negative wraparound, which doubled the cost of the K, C product and made the LU
 # substitution 40 % slower (bench: 10.4 -> 5.0 us and 11.5 -> 8.0 us a call, same results).
-INDEX = np.uint64
 MAX_LOCAL = 256
 CANDIDATE_GAP_M = 1e-3
 
@@ -62,41 +62,25 @@ def csr_matvec_add(indptr, indices, data, x, out, scale):
 
 
 @njit(cache=True, _nrt=False, fastmath=FMA)
-def lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_c, rhs, offset, work, x):
-    """x = A^-1 b + offset from SuperLU factors Pr A Pc = L U, given row-wise (CSR) with L's unit
-    diagonal taken out and U's diagonal as reciprocals (uinv). rhs holds b already in L's row
-    order (rhs[perm_r[i]] = b[i], as `kc_rhs` writes it) and is left as it is. Row-wise
-    substitution accumulates in a register and writes each unknown once. Every index, loop
-    counters included, is unsigned (see INDEX); with the reciprocals instead of a division on the
-    dependency chain the call went from 7.1 to 5.8 us (434 DOFs, isolated)."""
-    n = INDEX(rhs.size)
-    one = INDEX(1)
-    for i in range(n):
-        acc = rhs[i]
-        for k in range(lptr[i], lptr[i + one]):
-            acc -= lval[k] * work[lidx[k]]
-        work[i] = acc
-    for t in range(n):
-        i = n - one - t
-        acc = work[i]
-        for k in range(uptr[i], uptr[i + one]):
-            acc -= uval[k] * work[uidx[k]]
-        work[i] = acc * uinv[i]
-    for i in range(n):
-        x[i] = work[perm_c[i]] + offset[i]
-
-
-@njit(cache=True, _nrt=False, fastmath=FMA)
-def kc_rhs(indptr, indices, k_val, c_val, p, q, load, fnl, alpha, perm_r, rhs):
-    """rhs[perm_r[i]] = load_i - alpha fnl_i - (K p + C q)_i: the free response's right-hand side,
-    written straight into the LU's row order (no separate permutation pass), with C stored on K's
-    sparsity pattern (one pass over both)."""
+def kc_rhs(indptr, indices, k_val, c_val, p, q, load, fnl, alpha, pos, rhs):
+    """rhs[pos[i]] = load_i - alpha fnl_i - (K p + C q)_i: the free response's right-hand side,
+    written straight into the factor's order (no separate permutation pass), with C stored on K's
+    sparsity pattern (one pass over both). Even and odd entries of a row go to two sums: with one,
+    every entry waited for the previous one's addition."""
+    one, two = INDEX(1), INDEX(2)
     for i in range(load.size):
-        acc = 0.0
-        for j in range(indptr[i], indptr[i + 1]):
-            col = indices[j]
-            acc += k_val[j] * p[col] + c_val[j] * q[col]
-        rhs[perm_r[i]] = (load[i] - alpha * fnl[i]) - acc
+        acc0 = 0.0
+        acc1 = 0.0
+        j = indptr[i]
+        end = indptr[i + 1]
+        while j + one < end:
+            c0, c1 = indices[j], indices[j + one]
+            acc0 += k_val[j] * p[c0] + c_val[j] * q[c0]
+            acc1 += k_val[j + one] * p[c1] + c_val[j + one] * q[c1]
+            j += two
+        if j < end:
+            acc0 += k_val[j] * p[indices[j]] + c_val[j] * q[indices[j]]
+        rhs[pos[i]] = (load[i] - alpha * fnl[i]) - (acc0 + acc1)
 
 
 @njit(cache=True, inline="always", fastmath=FMA)
@@ -174,7 +158,12 @@ def prepare_local(ufree, wheel_x, wheel_theta, window_origin, sections, tread_fl
             w_min = min(w_min, ufree[rail_w[node]])
             slope = max(slope, abs(ufree[rail_t[node]]))
         reach = ufree[cd] - w_min + slope * h / 4.0 + surf_max + gap_limit
-        nc = 0
+        # First the cheap tests, in the scan order; the sections that pass wait in cand_idx for
+        # their exact tread geometry, computed next in a loop of independent iterations: the
+        # lookup is a long chain of dependent operations (table, asin, table, sqrt), and inside
+        # the scan, with its data-dependent exits, the CPU could not overlap one section's chain
+        # with the next one's.
+        n_need = 0
         centre = n_sec // 2
         for direction in (1, -1):
             i = centre if direction == 1 else centre - 1
@@ -186,29 +175,42 @@ def prepare_local(ufree, wheel_x, wheel_theta, window_origin, sections, tread_fl
                     continue
                 j = i - direction
                 shape4(x / h - e, h, phi, sec_n[w, j])
-                d0, d1, d2, d3 = rail_w[e], rail_t[e], rail_w[e + 1], rail_t[e + 1]
                 surface = surface_at(window_origin + x, surf, surf_origin, surf_dx)
-                gap0 = (ufree[cd] + surface - sec_n[w, j, 0] * ufree[d0] - sec_n[w, j, 1] * ufree[d1]
-                        - sec_n[w, j, 2] * ufree[d2] - sec_n[w, j, 3] * ufree[d3])
+                gap0 = (ufree[cd] + surface - sec_n[w, j, 0] * ufree[rail_w[e]] - sec_n[w, j, 1] * ufree[rail_t[e]]
+                        - sec_n[w, j, 2] * ufree[rail_w[e + 1]] - sec_n[w, j, 3] * ufree[rail_t[e + 1]])
                 if gap0 - tread_floor[w, j] < -gap_limit:
                     delta_free[w, j] = gap0 - tread_floor[w, j]
                     continue
-                tread = tread_height(tables[w], radii[w], wheel_theta[w], sections[j])
-                sec_tread[w, j] = tread
-                sec_base[w, j] = surface - tread
-                delta_free[w, j] = gap0 - tread
-                if gap0 - tread < -gap_limit:
-                    continue
-                cand[w, j] = True
-                cand_idx[w, nc] = j
-                nc += 1
-                sec_loc[w, j, 0] = loc_of[cd]
-                for k, d in enumerate((d0, d1, d2, d3)):
-                    if loc_of[d] < 0:
-                        loc_of[d] = m
-                        loc_dofs[m] = d
-                        m += 1
-                    sec_loc[w, j, k + 1] = loc_of[d]
+                delta_free[w, j] = gap0  # gap0, surface and the element wait in the outputs
+                sec_base[w, j] = surface
+                sec_loc[w, j, 1] = e
+                cand_idx[w, n_need] = j
+                n_need += 1
+        for k in range(n_need):
+            j = cand_idx[w, k]
+            sec_tread[w, j] = tread_height(tables[w], radii[w], wheel_theta[w], sections[j])
+        # Classify in the scan order (cand_idx is compacted in place: entry nc <= k is written
+        # only after entry k is read), so the local set is numbered as the scan meets it.
+        nc = 0
+        for k in range(n_need):
+            j = cand_idx[w, k]
+            tread = sec_tread[w, j]
+            gap0 = delta_free[w, j]
+            sec_base[w, j] -= tread
+            delta_free[w, j] = gap0 - tread
+            if gap0 - tread < -gap_limit:
+                continue
+            cand[w, j] = True
+            cand_idx[w, nc] = j
+            nc += 1
+            e = sec_loc[w, j, 1]
+            sec_loc[w, j, 0] = loc_of[cd]
+            for q, d in enumerate((rail_w[e], rail_t[e], rail_w[e + 1], rail_t[e + 1])):
+                if loc_of[d] < 0:
+                    loc_of[d] = m
+                    loc_dofs[m] = d
+                    m += 1
+                sec_loc[w, j, q + 1] = loc_of[d]
         n_cand[w] = nc
         bounds[w + 1] = m
     for g in range(gap_r.size):
@@ -409,6 +411,47 @@ def newton_local(ystar, G, scale, m, tol, max_iter, sec_n, sec_base, sec_loc, de
     return -1
 
 
+@njit(cache=True, inline="always", fastmath=FMA)
+def largest(values, start):
+    """max(start, values...) with four running maxima: one waited for the previous comparison at
+    every element (the maximum does not depend on the order, so this is exact)."""
+    m0 = m1 = m2 = m3 = start
+    n = values.size
+    i = 0
+    while i + 4 <= n:
+        m0 = max(m0, values[i])
+        m1 = max(m1, values[i + 1])
+        m2 = max(m2, values[i + 2])
+        m3 = max(m3, values[i + 3])
+        i += 4
+    while i < n:
+        m0 = max(m0, values[i])
+        i += 1
+    return max(max(m0, m1), max(m2, m3))
+
+
+@njit(cache=True, _nrt=False, fastmath=FMA)
+def add_columns(ustar, cols, slots, forces, n_active, u):
+    """u = ustar + sum_k forces[k] cols[slots[k]], four columns a pass over u. Each u[i] still
+    gets its terms one by one in the order k = 0, 1, ... (the same roundings as one column a
+    pass), with a quarter of the loads and stores of u."""
+    n = u.size
+    for i in range(n):
+        u[i] = ustar[i]
+    k = 0
+    while k + 4 <= n_active:
+        c0, c1, c2, c3 = cols[slots[k]], cols[slots[k + 1]], cols[slots[k + 2]], cols[slots[k + 3]]
+        f0, f1, f2, f3 = forces[k], forces[k + 1], forces[k + 2], forces[k + 3]
+        for i in range(n):
+            u[i] = u[i] + f0 * c0[i] + f1 * c1[i] + f2 * c2[i] + f3 * c3[i]
+        k += 4
+    while k < n_active:
+        c0, f0 = cols[slots[k]], forces[k]
+        for i in range(n):
+            u[i] += f0 * c0[i]
+        k += 1
+
+
 @njit(cache=True, _nrt=False, fastmath=FMA)
 def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads, recording, outputs, stats,
               scratch):
@@ -426,8 +469,7 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
     probe_every steps (0: never) the probes (probe_u @ u + probe_v @ v + probe_a @ a, CSR triples)
     go to out_probe*. Returns (steps done, samples, field snapshots, probe samples, status)."""
     coef, tol, max_iter = solver
-    (kc_ptr, kc_idx, k_val, c_val, lptr, lidx, lval, uptr, uidx, uval, uinv, perm_r, perm_c,
-     cols, col_slot, load) = model
+    (kc_ptr, kc_idx, k_val, c_val, lptr, lidx, lval, uptr, uidx, uval, ldiag, pos, cols, col_slot, load) = model
     u, v, a, fnl = state
     h, phi_shear, rail_w, rail_t, sleeper_dofs = rail
     (wheel_x, wheel_theta, wheel_omega, speed, radii, tables, contact_dof, wheel_par, spin_par, sections,
@@ -445,9 +487,9 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
     scale = 1.0 + alpha
     (b, p, q, upred, vpred, ustar, work, loc_of, loc_dofs, sec_n, sec_base, sec_tread, sec_loc, cand, cand_idx,
      n_cand, bounds, g_buf, ystar, y, phi, jac_buf, jmat_buf, resid, ytry, nstep, delta_now, force_now, gap_dn,
-     gap_vn, prev_dofs) = scratch
+     gap_vn, prev_dofs, active_slot, active_force) = scratch
     beta_dt2 = 1.0 / c0
-    lu_cost = lval.size + uval.size + 3 * n
+    lu_cost = lval.size + uval.size + 3 * n  # multiply-adds of a solve
     pred_a = dt * dt * 0.5 - beta_dt2
     pred_v = dt * (1.0 - gamma)
     n_prev = 0
@@ -474,8 +516,8 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
             vpred[i] = vt
             p[i] = scale * ut - alpha * u[i]
             q[i] = scale * vt - alpha * v[i]
-        kc_rhs(kc_ptr, kc_idx, k_val, c_val, p, q, load, fnl, alpha, perm_r, b)
-        lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_c, b, upred, work, ustar)
+        kc_rhs(kc_ptr, kc_idx, k_val, c_val, p, q, load, fnl, alpha, pos, b)
+        lu_solve(lptr, lidx, lval, uptr, uidx, uval, ldiag, pos, b, upred, work, ustar)
         # Kinematics of the wheels at t_{n+1}.
         for w in range(n_w):
             wheel_x[w] += speed[w] * dt
@@ -518,20 +560,15 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
         n_active = 0
         for j in range(m):
             if phi[j] != 0.0:
+                active_slot[n_active] = col_slot[loc_dofs[j]]
+                active_force[n_active] = scale * phi[j]
                 n_active += 1
         if n_active * n <= lu_cost:
-            for i in range(n):
-                u[i] = ustar[i]
-            for j in range(m):
-                if phi[j] != 0.0:
-                    slot = col_slot[loc_dofs[j]]
-                    f = scale * phi[j]
-                    for i in range(n):
-                        u[i] += f * cols[slot, i]
+            add_columns(ustar, cols, active_slot, active_force, n_active, u)
         else:
             for j in range(m):
-                b[perm_r[loc_dofs[j]]] += scale * phi[j]
-            lu_solve(lptr, lidx, lval, uptr, uidx, uval, uinv, perm_c, b, upred, work, u)
+                b[pos[loc_dofs[j]]] += scale * phi[j]
+            lu_solve(lptr, lidx, lval, uptr, uidx, uval, ldiag, pos, b, upred, work, u)
         for i in range(n):
             a[i] = c0 * (u[i] - upred[i])
             v[i] = vpred[i] + gamma * dt * a[i]
@@ -545,12 +582,11 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
         # Per-wheel results, wheel spin, statistics.
         for w in range(n_w):
             normal = 0.0
-            pen = -1.0
             tread = 0.0
             length = 0
             for i in range(n_sec):
                 delta_prev[w, i] = delta_now[w, i]
-                pen = max(pen, delta_now[w, i])
+            pen = largest(delta_now[w], -1.0)
             for c in range(n_cand[w]):
                 i = cand_idx[w, c]
                 f = force_now[w, i]
@@ -645,7 +681,7 @@ class Scratch(NamedTuple):
     that run_steps views as m x m each step: with a fixed MAX_LOCAL row stride their few used rows
     fell into the same cache sets."""
 
-    b: np.ndarray  # the free response's right-hand side, in the LU's row order
+    b: np.ndarray  # the free response's right-hand side, in the factor's order (blocklu)
     p: np.ndarray
     q: np.ndarray
     upred: np.ndarray
@@ -676,18 +712,22 @@ class Scratch(NamedTuple):
     gap_dn: np.ndarray
     gap_vn: np.ndarray
     prev_dofs: np.ndarray
+    active_slot: np.ndarray  # columns of K_eff^-1 of the DOFs that carry a local force this step
+    active_force: np.ndarray
 
 
 def scratch_buffers(n_dofs: int, n_wheels: int, n_sections: int, n_gaps: int) -> Scratch:
-    per_n = {name: np.empty(n_dofs) for name in ("b", "p", "q", "upred", "vpred", "ustar", "work")}
+    per_n = {name: np.empty(n_dofs) for name in ("p", "q", "upred", "vpred", "ustar")}
+    per_factor = {name: np.zeros(n_dofs + n_dofs % 2) for name in ("b", "work")}  # blocklu: padded to pairs
     per_local = {name: np.empty(MAX_LOCAL) for name in ("ystar", "y", "phi", "resid", "ytry", "nstep")}
     local_sq = {name: np.empty(MAX_LOCAL * MAX_LOCAL) for name in ("g_buf", "jac_buf", "jmat_buf")}
     sec = (n_wheels, n_sections)
-    return Scratch(**per_n, **per_local, **local_sq,
+    return Scratch(**per_n, **per_factor, **per_local, **local_sq,
                    loc_of=np.full(n_dofs, -1, dtype=np.int64), loc_dofs=np.empty(MAX_LOCAL, dtype=INDEX),
                    sec_n=np.empty((*sec, 4)), sec_base=np.empty(sec), sec_tread=np.empty(sec),
                    sec_loc=np.empty((*sec, 5), dtype=INDEX), cand=np.zeros(sec, dtype=np.bool_),
                    cand_idx=np.empty(sec, dtype=INDEX), n_cand=np.zeros(n_wheels, dtype=np.int64),
                    bounds=np.zeros(n_wheels + 2, dtype=np.int64), delta_now=np.empty(sec),
                    force_now=np.empty(sec), gap_dn=np.empty(n_gaps), gap_vn=np.empty(n_gaps),
-                   prev_dofs=np.empty(MAX_LOCAL, dtype=np.int64))
+                   prev_dofs=np.empty(MAX_LOCAL, dtype=np.int64), active_slot=np.empty(MAX_LOCAL, dtype=INDEX),
+                   active_force=np.empty(MAX_LOCAL))

@@ -21,6 +21,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from . import blocklu
 from . import integrator as ker
 from .contact import hertz_constant, hysteresis_factor, winkler_coefficient
 from .irregularity import RailShape, SurfaceTable
@@ -155,19 +156,6 @@ class SimState:
 INDEX = ker.INDEX
 
 
-def _split_lu(lu):
-    """SuperLU factors as CSR arrays with the diagonals taken out (U's as reciprocals), for the kernel."""
-    lower = sp.csr_matrix(sp.tril(lu.L, k=-1))
-    upper_full = lu.U.tocsr()
-    uinv = 1.0 / upper_full.diagonal()
-    upper = sp.csr_matrix(sp.triu(upper_full, k=1))
-    for m in (lower, upper):
-        m.sort_indices()
-    return (lower.indptr.astype(INDEX), lower.indices.astype(INDEX), lower.data,
-            upper.indptr.astype(INDEX), upper.indices.astype(INDEX), upper.data, uinv,
-            lu.perm_r.astype(INDEX), lu.perm_c.astype(INDEX))
-
-
 def _csr(m: sp.csr_matrix):
     return m.indptr.astype(INDEX), m.indices.astype(INDEX), m.data.astype(float)
 
@@ -287,11 +275,12 @@ class Simulation:
         sys_, c = self.system, self._coef
         scale = 1.0 + self.scenario.solver.hht_alpha
         k_eff = (c[0] * sys_.mass + scale * c[1] * sys_.damping + scale * sys_.stiffness).tocsc()
+        # The kernel's two solves a step use the 2 x 2 block factor; SuperLU's scalar factor here
+        # solves once for the columns of K_eff^-1 of every DOF a nonlinear force can act on
+        # (many right-hand sides at once).
+        self._factor = blocklu.factorise(k_eff)
         lu = spla.splu(k_eff, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                        options={"SymmetricMode": True})
-        self._lu = lu
-        self._lu_arrays = _split_lu(lu)
-        # Columns of K_eff^-1 for every DOF a nonlinear force can act on.
         dofs = self.system.dofs
         h = sys_.element_m
         need = [dofs.contact]
@@ -311,8 +300,7 @@ class Simulation:
         self._cols = np.ascontiguousarray(lu.solve(rhs).T)
         self._col_slot = np.full(sys_.n_dofs, -1, dtype=np.int64)
         self._col_slot[need] = np.arange(need.size)
-        self.lu_nnz = int(lu.L.nnz + lu.U.nnz)
-        self._model_args = (*_shared_pattern(sys_.stiffness, sys_.damping), *self._lu_arrays, self._cols,
+        self._model_args = (*_shared_pattern(sys_.stiffness, sys_.damping), *self._factor, self._cols,
                             self._col_slot, self._load)
         self._scratch = ker.scratch_buffers(sys_.n_dofs, self.n_wheels, self.sections_m.size,
                                             len(self.scenario.track.gap_sleepers))
