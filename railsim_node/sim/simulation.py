@@ -13,6 +13,7 @@ lives in `SimState`. `simulation.py` is the only place that knows how the numba 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field, fields
@@ -53,18 +54,37 @@ class SimulationError(RuntimeError):
 class TrackFields:
     """Snapshots of the whole track window at output.field_rate_hz (for the 3D view and the rail
     profile topic). Positions: rail node i at window_origin_m + i * node_spacing_m, sleeper j at
-    window_origin_m + j * sleeper_spacing_m, world sleeper number first_sleeper + j."""
+    window_origin_m + j * sleeper_spacing_m, world sleeper number first_sleeper + j.
+
+    The kernel stores the window's state; the rail, sleeper and soil arrays are formed from it
+    when first read. Expanding the reduced bays for every snapshot cost about 1 us a step at dt
+    1e-5 (200-step blocks), a twentieth of the step, and most readers of a block (summaries,
+    sample topics, benchmarks) never look at the whole track."""
 
     node_spacing_m: float
     sleeper_spacing_m: float
     time_s: np.ndarray  # (k,)
     window_origin_m: np.ndarray  # (k,)
-    rail_deflection_m: np.ndarray  # (k, rail nodes), down positive
-    sleeper_displacement_m: np.ndarray  # (k, sleepers)
-    soil_displacement_m: np.ndarray  # (k, sleepers, 3)
+    state_m: np.ndarray  # (k, DOFs): the window's displacements, reduced bays as modal coordinates
+    layout: "FieldLayout"
     wheel_position_m: np.ndarray  # (k, wheels), world x
     wheel_angle_rad: np.ndarray  # (k, wheels)
     contact_normal_force_n: np.ndarray  # (k, wheels)
+
+    @functools.cached_property
+    def rail_deflection_m(self) -> np.ndarray:
+        """(k, rail nodes), down positive."""
+        return np.ascontiguousarray((self.layout.rail_w @ self.state_m.T).T)
+
+    @functools.cached_property
+    def sleeper_displacement_m(self) -> np.ndarray:
+        """(k, sleepers)."""
+        return self.state_m[:, self.layout.sleeper]
+
+    @functools.cached_property
+    def soil_displacement_m(self) -> np.ndarray:
+        """(k, sleepers, 3)."""
+        return self.state_m[:, self.layout.soil]
 
     @property
     def first_sleeper(self) -> np.ndarray:
@@ -75,9 +95,18 @@ class TrackFields:
 
     @classmethod
     def concatenate(cls, parts: list["TrackFields"]) -> "TrackFields":
-        arrays = {f.name: np.concatenate([getattr(p, f.name) for p in parts])
-                  for f in fields(cls) if f.name not in ("node_spacing_m", "sleeper_spacing_m")}
-        return cls(parts[0].node_spacing_m, parts[0].sleeper_spacing_m, **arrays)
+        shared = ("node_spacing_m", "sleeper_spacing_m", "layout")
+        arrays = {f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(cls) if f.name not in shared}
+        return cls(**{name: getattr(parts[0], name) for name in shared}, **arrays)
+
+
+@dataclass(frozen=True)
+class FieldLayout:
+    """Where the whole-track quantities are in a state snapshot of the window."""
+
+    rail_w: sp.csr_matrix  # (rail nodes, DOFs): the deflection rows of the reduced bays' expansion
+    sleeper: np.ndarray  # (sleepers,)
+    soil: np.ndarray  # (sleepers, 3)
 
 
 @dataclass
@@ -222,7 +251,8 @@ class Simulation:
         self._cover_surface()
         self._observed = self._observed_sleepers()
         dofs = self.system.dofs
-        self._field_dofs = np.arange(dofs.n_total)  # whole state; reduced bays expanded per block
+        self._field_dofs = np.arange(dofs.n_total)  # the whole state (TrackFields expands it when read)
+        self._field_layout = FieldLayout(sp.csr_matrix(self.system.expansion[0::2]), dofs.sleeper, dofs.soil)
         rail = sc.rail
         self._probe_matrices = ProbeMatrices(self.probes, self.system, self.track,
                                              rail.youngs_modulus_pa * rail.second_moment_m4,
@@ -575,11 +605,9 @@ class Simulation:
     def _block(self, out, n: int, out_f, n_f: int) -> SampleBlock:
         t, wh, veh, obs, it = (a[:n] for a in out)
         ft, forigin, field, fwheel = (a[:n_f] for a in out_f)
-        dofs = self.system.dofs
         track_fields = TrackFields(
             node_spacing_m=self.system.element_m, sleeper_spacing_m=self.system.bay_m, time_s=ft,
-            window_origin_m=forigin, rail_deflection_m=(self.system.expansion @ field.T).T[:, 0::2].copy(),
-            sleeper_displacement_m=field[:, dofs.sleeper], soil_displacement_m=field[:, dofs.soil],
+            window_origin_m=forigin, state_m=field, layout=self._field_layout,
             wheel_position_m=fwheel[:, :, 0], wheel_angle_rad=fwheel[:, :, 1],
             contact_normal_force_n=fwheel[:, :, 2])
         return SampleBlock(
