@@ -51,10 +51,6 @@ class BlockLU(NamedTuple):
         """Length of the factor's vectors: the DOFs, plus one if their number is odd."""
         return 2 * (self.lower_ptr.size - 1)
 
-    @property
-    def stored_values(self) -> int:
-        return int(self.lower_val.size + self.upper_val.size + self.diag.size)
-
 
 def _block_order(a: sp.csr_matrix, n_blocks: int) -> np.ndarray:
     rows, cols = a.nonzero()
@@ -136,3 +132,13 @@ def solve(lower_ptr, lower_idx, lower_val, upper_ptr, upper_idx, upper_val, diag
         work[i] = (s0 - diag[four * blk + two] * x1) * diag[four * blk + one]
     for i in range(x.size):
         x[i] = work[pos[i]] + offset[i]
+
+
+def solve_rows(factor: BlockLU, rows: np.ndarray) -> np.ndarray:
+    """A^-1 b for every row b of `rows` (k, n), as rows (set-up work, such as columns of A^-1)."""
+    out = np.empty_like(rows, dtype=float)
+    rhs, work, zero = np.zeros(factor.size), np.zeros(factor.size), np.zeros(rows.shape[1])
+    for b, x in zip(rows, out):
+        rhs[factor.pos] = b
+        solve(*factor, rhs, zero, work, x)
+    return out

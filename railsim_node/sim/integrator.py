@@ -716,9 +716,10 @@ class Scratch(NamedTuple):
     active_force: np.ndarray
 
 
-def scratch_buffers(n_dofs: int, n_wheels: int, n_sections: int, n_gaps: int) -> Scratch:
+def scratch_buffers(n_dofs: int, factor_size: int, n_wheels: int, n_sections: int, n_gaps: int) -> Scratch:
+    """factor_size: `BlockLU.size`, the length of the factor's vectors (b and work)."""
     per_n = {name: np.empty(n_dofs) for name in ("p", "q", "upred", "vpred", "ustar")}
-    per_factor = {name: np.zeros(n_dofs + n_dofs % 2) for name in ("b", "work")}  # blocklu: padded to pairs
+    per_factor = {name: np.zeros(factor_size) for name in ("b", "work")}
     per_local = {name: np.empty(MAX_LOCAL) for name in ("ystar", "y", "phi", "resid", "ytry", "nstep")}
     local_sq = {name: np.empty(MAX_LOCAL * MAX_LOCAL) for name in ("g_buf", "jac_buf", "jmat_buf")}
     sec = (n_wheels, n_sections)

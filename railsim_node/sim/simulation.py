@@ -305,12 +305,8 @@ class Simulation:
         sys_, c = self.system, self._coef
         scale = 1.0 + self.scenario.solver.hht_alpha
         k_eff = (c[0] * sys_.mass + scale * c[1] * sys_.damping + scale * sys_.stiffness).tocsc()
-        # The kernel's two solves a step use the 2 x 2 block factor; SuperLU's scalar factor here
-        # solves once for the columns of K_eff^-1 of every DOF a nonlinear force can act on
-        # (many right-hand sides at once).
         self._factor = blocklu.factorise(k_eff)
-        lu = spla.splu(k_eff, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                       options={"SymmetricMode": True})
+        # Columns of K_eff^-1 for every DOF a nonlinear force can act on.
         dofs = self.system.dofs
         h = sys_.element_m
         need = [dofs.contact]
@@ -325,14 +321,14 @@ class Simulation:
         if self.scenario.track.gap_sleepers:
             need += [dofs.rail_w[:: self.track.elements_per_bay], dofs.sleeper]
         need = np.unique(np.concatenate(need))
-        rhs = np.zeros((sys_.n_dofs, need.size))
-        rhs[need, np.arange(need.size)] = 1.0
-        self._cols = np.ascontiguousarray(lu.solve(rhs).T)
+        unit = np.zeros((need.size, sys_.n_dofs))
+        unit[np.arange(need.size), need] = 1.0
+        self._cols = blocklu.solve_rows(self._factor, unit)
         self._col_slot = np.full(sys_.n_dofs, -1, dtype=np.int64)
         self._col_slot[need] = np.arange(need.size)
         self._model_args = (*_shared_pattern(sys_.stiffness, sys_.damping), *self._factor, self._cols,
                             self._col_slot, self._load)
-        self._scratch = ker.scratch_buffers(sys_.n_dofs, self.n_wheels, self.sections_m.size,
+        self._scratch = ker.scratch_buffers(sys_.n_dofs, self._factor.size, self.n_wheels, self.sections_m.size,
                                             len(self.scenario.track.gap_sleepers))
         self._solver_args = (self._coef, self.scenario.solver.newton_tol_m, self.scenario.solver.newton_max_iter)
         self._rail_args = (sys_.element_m, sys_.element.shear_parameter, dofs.rail_w, dofs.rail_theta, dofs.sleeper)
@@ -411,7 +407,7 @@ class Simulation:
 
     def _local_geometry(self, u, wheel_x, wheel_theta, origin):
         """Contact geometry and local set for the static solve, in work arrays of its own."""
-        arr = ker.scratch_buffers(self.system.n_dofs, self.n_wheels, self.sections_m.size,
+        arr = ker.scratch_buffers(self.system.n_dofs, self._factor.size, self.n_wheels, self.sections_m.size,
                                   len(self.scenario.track.gap_sleepers))
         gap_r, gap_s, _ = self._gap_arrays(origin)
         dofs, sys_ = self.system.dofs, self.system

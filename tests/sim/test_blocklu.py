@@ -11,14 +11,6 @@ from railsim_node.sim.blocklu import INDEX
 from .helpers import quick_scenario
 
 
-def _solve(factor: blocklu.BlockLU, b: np.ndarray, offset: np.ndarray) -> np.ndarray:
-    rhs = np.zeros(factor.size)
-    rhs[factor.pos] = b
-    x = np.empty(b.size)
-    blocklu.solve(*factor, rhs, offset, np.zeros(factor.size), x)
-    return x
-
-
 def _spd(n: int, seed: int) -> sp.csr_matrix:
     """A sparse symmetric positive definite matrix with random couplings (like K_eff: a beam-like
     band plus scattered springs)."""
@@ -37,7 +29,10 @@ def test_solve_matches_scipy_on_even_and_odd_sizes(n):
     assert factor.size == n + n % 2
     rng = np.random.default_rng(1)
     b, offset = rng.standard_normal(n), rng.standard_normal(n)
-    x = _solve(factor, b, offset)
+    rhs = np.zeros(factor.size)  # in the factor's order; the padding entry of an odd size stays 0
+    rhs[factor.pos] = b
+    x = np.empty(n)
+    blocklu.solve(*factor, rhs, offset, np.zeros(factor.size), x)
     ref = spla.spsolve(a.tocsc(), b) + offset
     assert np.abs(x - ref).max() <= 1e-12 * np.abs(ref).max()
 
@@ -48,8 +43,8 @@ def test_solve_of_the_model_matrix():
     sys_, c = sim.system, sim._coef
     scale = 1.0 + sim.scenario.solver.hht_alpha
     k_eff = (c[0] * sys_.mass + scale * c[1] * sys_.damping + scale * sys_.stiffness).tocsr()
-    y = np.random.default_rng(2).standard_normal(k_eff.shape[0]) * 1e-3
-    x = _solve(sim._factor, k_eff @ y, np.zeros_like(y))
+    y = np.random.default_rng(2).standard_normal((3, k_eff.shape[0])) * 1e-3
+    x = blocklu.solve_rows(sim._factor, (k_eff @ y.T).T)
     assert np.abs(x - y).max() <= 1e-10 * np.abs(y).max()
     assert sim._factor.pos.dtype == INDEX
 
