@@ -96,7 +96,8 @@ class TrackFields:
     @classmethod
     def concatenate(cls, parts: list["TrackFields"]) -> "TrackFields":
         shared = ("node_spacing_m", "sleeper_spacing_m", "layout")
-        arrays = {f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(cls) if f.name not in shared}
+        arrays = {f.name: np.concatenate([getattr(p, f.name) for p in parts])
+                  for f in fields(cls) if f.name not in shared}
         return cls(**{name: getattr(parts[0], name) for name in shared}, **arrays)
 
 
