@@ -17,7 +17,9 @@ from __future__ import annotations
 
 import importlib
 import os
+import signal
 import sys
+import threading
 import time
 from collections import deque
 from datetime import datetime, timezone
@@ -532,7 +534,19 @@ def main(args=None, exit_fast: bool = True) -> int:
     return code
 
 
+def _ignore(signum, frame) -> None:
+    pass
+
+
 def _run(args) -> int:
+    # rclpy's own handler stops the node on SIGINT as on SIGTERM (it shuts the context down; the
+    # loop and the callbacks end, and the sinks close on the normal path) and then calls the
+    # Python handler it found. Python's default one raised KeyboardInterrupt wherever the main
+    # thread was: once in the middle of a message in the MCAP writer, and the file closed after it
+    # had a broken chunk. So that handler does nothing here; installed before rclpy.init, which
+    # keeps it as the one to call.
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGINT, _ignore)
     rclpy.init(args=args)
     node = None
     code = 0
@@ -545,7 +559,7 @@ def _run(args) -> int:
         code = node.exit_code
         if rclpy.ok():  # ran to duration_s: reliable subscribers get the last chunk before we go
             wait_for_acks(node.publishers, ACK_TIMEOUT_S)
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except ExternalShutdownException:
         code = node.exit_code if node is not None else 0
     except RCLError:
         if rclpy.ok():
