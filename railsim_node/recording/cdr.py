@@ -277,6 +277,21 @@ class TemplateEncoder:
             buf[:, off:off + 8] = v[:, j:j + 1].view(np.uint8)
         return [row.tobytes() for row in buf]
 
+    def decode(self, rows):
+        """The inverse of `encode` for messages of the template's layout, given as the rows of a
+        (n, message length) uint8 array: (stamps_ns (n,), values (n, len(fields)))."""
+        np = self._np
+        rows = np.ascontiguousarray(rows, dtype=np.uint8)
+        sec = rows[:, self._sec:self._sec + 4].copy().view("<i4")[:, 0].astype(np.int64)
+        nsec = rows[:, self._nsec:self._nsec + 4].copy().view("<u4")[:, 0].astype(np.int64)
+        values = np.column_stack([rows[:, off:off + 8].copy().view("<f8")[:, 0] for off in self._offsets])
+        return sec * 1_000_000_000 + nsec, values
+
+    @property
+    def size(self) -> int:
+        """Bytes of one message of the template's layout."""
+        return int(self._template.size)
+
 
 def _set_path(msg, path: str, value: float) -> None:
     *owners, last = path.split(".")

@@ -12,7 +12,6 @@ classes: the same bytes a ROS subscriber would get. Topics used:
 
 from __future__ import annotations
 
-import importlib
 import re
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,6 +20,7 @@ import numpy as np
 
 from ..errors import RailsimError
 from .data import Frames, Series, interp_rows
+from .mcap_columns import message_class
 
 CHAIN = ("car_body", "bogie", "wheelset", "contact_mass")  # columns of vehicle_displacement_m
 _WHEEL = re.compile(r"^/railsim/wheel_(\d+)/(contact_force|penetration|rail|joint_states)$")
@@ -44,11 +44,6 @@ class RecordingData:
     n_wheels: int
 
 
-def _message_class(type_name: str):
-    pkg, _, name = type_name.partition("/msg/")
-    return getattr(importlib.import_module(f"{pkg}.msg"), name)
-
-
 def _stamp(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
@@ -69,7 +64,7 @@ def _cloud_xyz(msg) -> np.ndarray:
     return pts
 
 
-def _scenario_yaml(reader, decode) -> str | None:
+def scenario_yaml(reader, decode) -> str | None:
     for m in reader.iter_metadata():
         if m.name == "railsim" and m.metadata.get("scenario_yaml"):
             return m.metadata["scenario_yaml"]
@@ -78,7 +73,7 @@ def _scenario_yaml(reader, decode) -> str | None:
     return None
 
 
-def _unreadable(path: Path, exc: Exception) -> str:
+def unreadable(path: Path, exc: Exception) -> str:
     """Why mcap's reader gave up, in the user's terms: a file cut short is not 'a DATA_END record
     of length 5725881207391265251' but a truncated recording `railsim recover` completes."""
     from ..recording.reader import Recording, RecordingReadError
@@ -93,10 +88,23 @@ def _unreadable(path: Path, exc: Exception) -> str:
     return f"{path}: not a readable MCAP file ({str(exc).splitlines()[0] if str(exc) else type(exc).__name__})"
 
 
+def open_mcap(fh, path: Path):
+    """(mcap reader, summary) of an open file, or RecordingDataError in one line."""
+    from mcap.reader import make_reader
+
+    try:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+    except Exception as exc:  # mcap raises several types for a file that is not MCAP
+        raise RecordingDataError(unreadable(path, exc)) from None
+    if summary is None:
+        raise RecordingDataError(f"{path}: no summary section (cut short?); `railsim recover {path}` completes it")
+    return reader, summary
+
+
 def load_recording(path: str | Path, *, with_frames: bool = True) -> RecordingData:
     """Read what the 3D view (frames, series) or the report (series) needs from an MCAP file."""
     import yaml
-    from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
 
     from ..sim import scenario_from_data
@@ -107,22 +115,16 @@ def load_recording(path: str | Path, *, with_frames: bool = True) -> RecordingDa
     classes: dict[int, object] = {}
 
     with path.open("rb") as fh:
-        try:
-            reader = make_reader(fh)
-            summary = reader.get_summary()
-        except Exception as exc:  # mcap raises several types for a file that is not MCAP
-            raise RecordingDataError(_unreadable(path, exc)) from None
-        if summary is None:
-            raise RecordingDataError(f"{path}: no summary section (cut short?); `railsim recover {path}` completes it")
+        reader, summary = open_mcap(fh, path)
         schemas = summary.schemas
 
         def decode(channel, message):
             cls = classes.get(channel.id)
             if cls is None:
-                cls = classes[channel.id] = _message_class(schemas[channel.schema_id].name)
+                cls = classes[channel.id] = message_class(schemas[channel.schema_id].name)
             return deserialize_message(message.data, cls)
 
-        text = _scenario_yaml(reader, decode)
+        text = scenario_yaml(reader, decode)
         if text is None:
             raise RecordingDataError(f"{path}: holds no scenario (topic {SCENARIO} or metadata 'railsim')")
         scenario = scenario_from_data(yaml.safe_load(text))

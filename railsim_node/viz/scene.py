@@ -218,6 +218,25 @@ class SceneGeometry:
         )
 
 
+def wheel_shape(radius_m: float, radius_at: Callable[[np.ndarray], np.ndarray], flat_angles_rad: Sequence[float],
+                scale: float, points: int) -> tuple[rr.LineStrips3D, rr.LineStrips3D]:
+    """A wheel in its own frame (x ahead, z up, body angle phi from the bottom): the outline
+    R(phi) with its out-of-roundness exaggerated by `scale`, and the spokes (to the flats in red)."""
+    phi = np.linspace(0.0, 2.0 * np.pi, points + 1)
+    r = radius_m + scale * (np.asarray(radius_at(phi)) - radius_m)
+    outline = np.stack([r * np.sin(phi), np.zeros_like(phi), -r * np.cos(phi)], axis=1)
+    spokes, colors = [], []
+    flats = list(flat_angles_rad)
+    base = flats[0] if flats else 0.0
+    others = [base + q * np.pi / 2 for q in range(0 if not flats else 1, 4)]
+    for a in flats + others:
+        rad = radius_m + scale * (float(radius_at(np.array([a]))[0]) - radius_m)
+        spokes.append([[0.0, 0.0, 0.0], [rad * math.sin(a), 0.0, -rad * math.cos(a)]])
+        colors.append(COLORS["flat"] if len(colors) < len(flats) else COLORS["spoke"])
+    return (rr.LineStrips3D([outline], radii=0.012, colors=COLORS["wheel"]),
+            rr.LineStrips3D(spokes, radii=0.008, colors=colors))
+
+
 def blueprint(geometry: SceneGeometry, settings: SceneSettings) -> rrb.Blueprint:
     """3D view on the left, the plots stacked on the right, sim_time selected."""
     x = geometry.focus_x_m
@@ -249,7 +268,7 @@ def new_recording(recording_id: str) -> rr.RecordingStream:
 FLUSH_TIMEOUT_S = 120.0  # a file writer that has not written a batch by then is stuck: an error, not a hang
 
 
-def _write_error(path: Path | None, exc: Exception) -> OSError:
+def write_error(path: Path | None, exc: Exception) -> OSError:
     """rerun's file writer stopped: the one line to say, naming the file (and a full disk as such)."""
     if path is not None:
         try:
@@ -394,21 +413,10 @@ class Scene:
     def _log_wheel_shape(self, w: int) -> None:
         """Wheel w in its own frame: the outline R(phi) and the spokes (to the flats in red)."""
         g, s = self.geometry, self.settings
-        r0 = g.wheel_radius_m[w]
-        phi = np.linspace(0.0, 2.0 * np.pi, s.wheel_points + 1)
-        r = r0 + s.scale * (np.asarray(g.wheel_radius_at[w](phi)) - r0)
-        outline = np.stack([r * np.sin(phi), np.zeros_like(phi), -r * np.cos(phi)], axis=1)
-        self.rec.log(f"world/wheel_{w}/outline", rr.LineStrips3D([outline], radii=0.012, colors=COLORS["wheel"]),
-                     static=True)
-        spokes, colors = [], []
-        flats = g.flat_angles_rad[w]
-        base = flats[0] if flats else 0.0
-        others = [base + q * np.pi / 2 for q in range(0 if not flats else 1, 4)]
-        for a in list(flats) + others:
-            rad = r0 + s.scale * (float(g.wheel_radius_at[w](np.array([a]))[0]) - r0)
-            spokes.append([[0.0, 0.0, 0.0], [rad * math.sin(a), 0.0, -rad * math.cos(a)]])
-            colors.append(COLORS["flat"] if len(colors) < len(flats) else COLORS["spoke"])
-        self.rec.log(f"world/wheel_{w}/spokes", rr.LineStrips3D(spokes, radii=0.008, colors=colors), static=True)
+        outline, spokes = wheel_shape(g.wheel_radius_m[w], g.wheel_radius_at[w], g.flat_angles_rad[w], s.scale,
+                                      s.wheel_points)
+        self.rec.log(f"world/wheel_{w}/outline", outline, static=True)
+        self.rec.log(f"world/wheel_{w}/spokes", spokes, static=True)
 
     def _part_paths(self) -> list[tuple[str, Part]]:
         count: dict[str, int] = {}
@@ -616,7 +624,7 @@ class Scene:
         try:
             self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         except RuntimeError as exc:
-            raise _write_error(self.outputs.save_path, exc) from None
+            raise write_error(self.outputs.save_path, exc) from None
 
     def close(self) -> None:
         try:
