@@ -132,7 +132,7 @@ def _detected(msg) -> list[DetectedWheel]:
                                  peak_time_s=_float(v.get("peak_time_s", "")),
                                  static_load_n=_float(v.get("static_load_n", "")),
                                  dynamic_ratio=_float(v.get("dynamic_ratio", "")),
-                                 alarm_level_n=_float(v.get("alarm_level_n", "")) or 0.0,
+                                 alarm_level_n=_float(v.get("alarm_level_n") or "0"),
                                  alarm_index=int(v.get("alarm_index") or 0), peak_bridge=v.get("peak_bridge", "")))
     return out
 

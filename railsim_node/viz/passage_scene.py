@@ -35,12 +35,13 @@ import rerun.blueprint as rrb
 
 from .passage_data import PassageData
 from .passage_report import KIND_PANELS, AxleRow, axle_rows
-from .scene import (COLORS, FLUSH_TIMEOUT_S, SLEEPER_HALF_M, SLEEPER_TOP_Z_M, TIMELINE, new_recording, wheel_shape,
-                    write_error)
+from .scene import (COLORS, FLUSH_TIMEOUT_S, SLEEPER_HALF_M, SLEEPER_TOP_Z_M, TIMELINE, DiskRoom, new_recording,
+                    wheel_shape, write_error)
 
 INSTRUMENT_COLORS = {"shear_bridge": (40, 200, 120), "rail_accelerometer": (240, 200, 40),
                      "sleeper_accelerometer": (240, 120, 40), "load_cell": (200, 80, 220)}
 ALARM_RGB = [(230, 150, 0), (200, 20, 20), (120, 0, 0)]
+WHEELS_PER_FLUSH = 16
 
 
 @dataclass(frozen=True)
@@ -124,6 +125,7 @@ class PassageScene:
         self.signal_samples = 0  # scalars logged for the signals
         self.rec = new_recording(f"{data.scenario.name}-passage")
         self.save_path.parent.mkdir(parents=True, exist_ok=True)
+        self._room = DiskRoom(self.save_path)  # as Scene: never let rerun's writer meet a full disk
         self.rec.set_sinks(rr.FileSink(str(self.save_path)), default_blueprint=passage_blueprint(data, self.settings))
 
     def write(self, *, wheels: bool = True, signals: bool = True) -> None:
@@ -173,6 +175,8 @@ class PassageScene:
             t = wheel_frames_s(d, row.wheel, s)
             if t.size == 0:
                 continue
+            if row.wheel % WHEELS_PER_FLUSH == 0:
+                self._flush_batch()
             path = f"world/wheels/wheel_{row.wheel}"
             x = d.wheel_x_m(row.wheel, t)
             theta = initial_rotation_rad(wp, speed) + speed / wp.radius_m * t
@@ -201,6 +205,7 @@ class PassageScene:
     def _log_signals(self) -> None:
         scale = {kind: k for kind, _, k, _ in KIND_PANELS}
         for inst in self.data.instruments:
+            self._flush_batch()
             path = f"plots/{inst.kind}/{inst.name}"
             self.rec.log(path, rr.SeriesLines(names=inst.name, colors=INSTRUMENT_COLORS[inst.kind]), static=True)
             t, v = self.data.signals[inst.name].points()
@@ -234,11 +239,21 @@ class PassageScene:
             self.rec.set_time(TIMELINE, duration=det.peak_time_s)
             self.rec.log("log/detector", rr.TextLog(_label(r), level="WARN" if r.alarm_index else "INFO"))
 
-    def close(self) -> None:
+    def _flush(self) -> None:
         try:
             self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         except RuntimeError as exc:
             raise write_error(self.save_path, exc) from None
+
+    def _flush_batch(self) -> None:
+        """What is logged so far onto the disk, and room there for the next batch."""
+        self._flush()
+        self._room.grown()
+        self._room.check()
+
+    def close(self) -> None:
+        try:
+            self._flush()
         finally:
             self.rec.disconnect()
 
