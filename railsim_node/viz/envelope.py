@@ -67,8 +67,3 @@ class Envelope:
         t, v = t[order], v[order]
         keep = np.r_[True, (t[1:] != t[:-1]) | (v[1:] != v[:-1])]
         return t[keep], v[keep]
-
-    @property
-    def peak(self) -> float:
-        """The highest sample (-inf when empty)."""
-        return float(self.hi.max())

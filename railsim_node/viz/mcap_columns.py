@@ -85,9 +85,10 @@ def _gather(data: np.ndarray, offsets: np.ndarray) -> np.ndarray | list[bytes]:
     one length, else a list of their bytes."""
     if not np.all(data[offsets] == _MESSAGE_OPCODE):
         raise ValueError("a message index points outside a message record")
-    lengths = data[offsets[:, None] + 1 + np.arange(8)].copy().view("<u8")[:, 0].astype(np.int64) - _RECORD_FIXED
-    if np.all(lengths == lengths[0]):
-        return data[offsets[:, None] + _DATA_START + np.arange(lengths[0])]
+    record_lengths = np.lib.stride_tricks.sliding_window_view(data, 8)[offsets + 1]
+    lengths = np.ascontiguousarray(record_lengths).view("<u8")[:, 0].astype(np.int64) - _RECORD_FIXED
+    if np.all(lengths == lengths[0]):  # rows of a strided view: no (n, length) index array
+        return np.lib.stride_tricks.sliding_window_view(data, int(lengths[0]))[offsets + _DATA_START]
     return [data[o + _DATA_START:o + _DATA_START + n].tobytes() for o, n in zip(offsets, lengths)]
 
 

@@ -28,11 +28,11 @@ from .recording_data import RAIL_PROFILE, SCENARIO, RecordingDataError, open_mca
 
 DETECTOR_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 GROUND_TRUTH = "/railsim/train/ground_truth"
-# The signal drawn per instrument kind: topic suffix, float64 field, unit.
-SIGNAL = {"shear_bridge": ("load", "wrench.force.z", "N"),
-          "rail_accelerometer": ("imu", "linear_acceleration.z", "m/s^2"),
-          "sleeper_accelerometer": ("imu", "linear_acceleration.z", "m/s^2"),
-          "load_cell": ("force", "wrench.force.z", "N")}
+# The signal drawn per instrument kind (SI: N, m/s^2): topic suffix, float64 field.
+SIGNAL = {"shear_bridge": ("load", "wrench.force.z"),
+          "rail_accelerometer": ("imu", "linear_acceleration.z"),
+          "sleeper_accelerometer": ("imu", "linear_acceleration.z"),
+          "load_cell": ("force", "wrench.force.z")}
 NS = 1e-9
 _WHEEL_FORCE = re.compile(r"^/railsim/wheel_\d+/contact_force$")
 
@@ -44,7 +44,6 @@ class Instrument:
     x_m: float  # world x: a bridge's crib middle, an accelerometer's or a sleeper's position
     gauge_x_m: tuple[float, ...]  # a shear bridge's two gauges (else empty)
     topic: str  # the topic of its drawn signal
-    unit: str
 
 
 @dataclass(frozen=True)
@@ -114,11 +113,11 @@ def _instruments(config: dict) -> tuple[Instrument, ...]:
     out = []
     for item in config.get("instruments", []):
         kind = item["kind"]
-        suffix, _, unit = SIGNAL[kind]
+        suffix = SIGNAL[kind][0]
         topic = next(t for t in item["topics"] if t.rpartition("/")[2] == suffix)
         gauges = tuple(float(x) for x in item.get("gauge_x_m", ()))
         x = 0.5 * (gauges[0] + gauges[1]) if gauges else float(item["x_m"])
-        out.append(Instrument(item["name"], kind, x, gauges, topic, unit))
+        out.append(Instrument(item["name"], kind, x, gauges, topic))
     return tuple(out)
 
 

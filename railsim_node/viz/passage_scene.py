@@ -223,7 +223,7 @@ class PassageScene:
             self.rec.send_columns(path, indexes=[rr.TimeColumn(TIMELINE, duration=[t0, t1])],
                                   columns=rr.Scalars.columns(scalars=[level / 1e3] * 2))
         for flat, name, color in ((False, "round_wheels", (110, 160, 230)), (True, "flat_wheels", COLORS["flat"])):
-            rows = [r for r in self.rows if r.measured and r.has_flat == flat and r.wheel in d.detector]
+            rows = [r for r in self.rows if r.measured and r.has_flat == flat]
             path = f"plots/detector/{name}"
             self.rec.log(path, rr.SeriesPoints(names=name.replace("_", " "), colors=color, marker_sizes=4.0),
                          static=True)

@@ -244,6 +244,16 @@ def test_the_plain_reader_gives_what_the_index_gives(passage_mcap):
     for topic in got["index"]:
         np.testing.assert_array_equal(got["index"][topic][0], got["plain"][topic][0])
         np.testing.assert_array_equal(got["index"][topic][1], got["plain"][topic][1])
+    # Messages of another length than the channel's first are decoded one by one: the same values.
+    from railsim_node.viz.mcap_columns import _ChannelDecoder
+
+    with passage_mcap.open("rb") as fh:
+        reader, summary = open_mcap(fh, passage_mcap)
+        raw = [m.data for _, _, m in reader.iter_messages(topics=[cols[0].topic])][:50]
+    decoder = _ChannelDecoder("geometry_msgs/msg/Vector3Stamped", cols[0].fields, raw[0])
+    rows = np.frombuffer(b"".join(raw), np.uint8).reshape(len(raw), -1)
+    for a, b in zip(decoder.each(raw), decoder.rows(rows)):
+        np.testing.assert_array_equal(a, b)
     msgs = independent(passage_mcap, "/railsim/instruments/crib_2/strain")
     np.testing.assert_array_equal(got["index"]["/railsim/instruments/crib_2/strain"][1][:, 1],
                                   [m.vector.y for m in msgs])
