@@ -159,6 +159,12 @@ def test_view_draws_each_wheel_only_on_the_sites_stretch(passage_mcap, passage, 
         assert x.min() >= lo - 1e-5 and x.max() <= hi + 1e-5
         np.testing.assert_allclose(x, passage.wheel_x_m(w, t), atol=1e-5)
         assert t[-1] - t[0] < (hi - lo) / passage.speed_m_s + 1e-9  # not the wheel's whole run
+    # The wheels drawn where the signals say they are: at its detector peak each wheel lies between
+    # the gauges of the bridge that measured it (less the filter's delay: millimetres).
+    gauges = {i.name: i.gauge_x_m for i in passage.instruments if i.gauge_x_m}
+    for w, det in passage.detector.items():
+        x = float(passage.wheel_x_m(w, det.peak_time_s))
+        assert gauges[det.peak_bridge][0] < x < gauges[det.peak_bridge][1] + 0.01, (w, x, det.peak_bridge)
     for name in ("crib_4", "pad_5", "rail_foot_4"):
         kind = next(i.kind for i in passage.instruments if i.name == name)
         assert rows[f"/plots/{kind}/{name}"] > 100
