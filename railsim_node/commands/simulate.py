@@ -9,10 +9,12 @@ from pathlib import Path
 from ..sim import ParameterError, load_scenario
 from ..sinks import DeferredSignals, execute, open_sinks
 from . import CommandError
-from .numbers import non_negative_int
+from .numbers import integer
 from .outputs import Output, add_overwrite_argument, check_outputs, commit, partial_path
 from .progress import StepBar, wanted
 from .view import add_scene_arguments, settings_from_args
+
+MAX_WORKERS = 256
 
 
 def register(sub) -> None:
@@ -39,9 +41,14 @@ def register(sub) -> None:
     p.add_argument("--sweep", type=Path, metavar="FILE",
                    help="run a grid or list of scenarios (see msgs_config/sweeps/example.yaml)")
     p.add_argument("--out", type=Path, metavar="DIR", help="--sweep: output folder (default: sweeps/<name>)")
-    p.add_argument("--workers", type=non_negative_int("--workers"), default=0, help="--sweep: local processes (default: every core)")
+    p.add_argument("--workers", type=integer("--workers", low=0, high=MAX_WORKERS), default=0,
+                   help="--sweep cases or a train passage's wagons on this many local processes "
+                        "(default 0: every core; 1: in this process)")
     p.add_argument("--scheduler", metavar="tcp://HOST:PORT",
-                   help="--sweep: run on this Dask distributed scheduler instead of local processes")
+                   help="--sweep or a train passage: run on this Dask distributed scheduler instead of local processes")
+    p.add_argument("--coupled", action="store_true",
+                   help="a train (train.layout=train) in one track window over solver.duration_s (the reference "
+                        "model) instead of its whole passage decomposed into wagons")
     p.set_defaults(func=run)
 
 
@@ -67,6 +74,10 @@ def run(args) -> int:
         from .sweep import run_sweep
         return run_sweep(args)
     scenario = scenario_from_args(args)
+    from .passage_run import is_passage
+    if is_passage(scenario, args):
+        from .passage_run import run_passage
+        return run_passage(args, scenario)
     steps = int(round(scenario.solver.duration_s / scenario.solver.dt_s))
     if steps < 1:
         raise CommandError(f"solver.duration_s: {scenario.solver.duration_s:g} s is less than one step of "
@@ -94,14 +105,20 @@ def run(args) -> int:
                 commit(partial, final)
         if args.summary:
             _write_summary(summary, args.summary)
+    return report_end(summary)
+
+
+def report_end(summary: dict, failed_note: str = "the outputs hold the run up to there",
+               interrupted_note: str = "the outputs hold the run up to there") -> int:
+    """Print the summary, and one line on stderr after a solver failure or a signal; the exit code."""
     print(format_summary(summary))
     if "error" in summary:
-        print(f"railsim simulate: error: {summary['error']} (at sim time {summary['failed_at_s']:.6f} s; the "
-              f"outputs hold the run up to there)", file=sys.stderr)
+        print(f"railsim simulate: error: {summary['error']} (at sim time {summary['failed_at_s']:.6f} s; "
+              f"{failed_note})", file=sys.stderr)
         return 1
     if "interrupted" in summary:
-        print(f"railsim simulate: interrupted at sim time {summary['sim_time_s']:.6f} s; the outputs hold the "
-              f"run up to there", file=sys.stderr)
+        print(f"railsim simulate: interrupted at sim time {summary['sim_time_s']:.6f} s; {interrupted_note}",
+              file=sys.stderr)
         return 130
     return 0
 
@@ -128,7 +145,11 @@ def _write_failure(exc: OSError, args) -> str:
 
 
 def format_summary(s: dict) -> str:
-    lines = _core_lines(s)
+    if s.get("mode") == "passage":
+        from .passage_run import format_passage_lines
+        lines = format_passage_lines(s)
+    else:
+        lines = _core_lines(s)
     if "instruments" in s:
         from ..instruments.report import detector_lines
         lines += detector_lines(s["instruments"])

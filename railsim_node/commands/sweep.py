@@ -20,8 +20,7 @@ import csv
 import json
 import os
 import time
-from concurrent.futures import ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from concurrent.futures import as_completed
 from pathlib import Path
 
 from ..instruments import load_instruments, simulation_for
@@ -32,6 +31,7 @@ from .outputs import check_directory_output
 from .progress import CaseBar, wanted, write
 from .sweep_spec import Case, Sweep, load_sweep
 from .sweep_table import WHEEL_COLUMNS, typed_table, wheel_rows, write_parquet
+from .workers import dask_client, default_workers, spawn_pool
 
 FIRST_COLUMNS = ["id", "name", "status", "error"]
 FIGURES = ["static_wheel_load_n", "peak_contact_force_n", "peak_contact_force_time_s", "longest_contact_loss_s",
@@ -69,8 +69,13 @@ def run_case(case: Case) -> dict:
     """Run one case to its end (in a worker process, local or Dask) and return its row."""
     scenario = load_scenario(case.scenario, case.overrides)
     config = load_instruments(case.instruments, case.instrument_set) if case.instruments else None
-    sim, iset = simulation_for(scenario, config)
     final = Path(case.recording) if case.recording else None
+    if scenario.train.layout == "train":  # a train's case is its whole passage, in this worker
+        from .passage_run import run_passage_case
+        if final:
+            final.parent.mkdir(parents=True, exist_ok=True)
+        return summary_row(case, run_passage_case(scenario, config, final))
+    sim, iset = simulation_for(scenario, config)
     partial = final.with_name(final.stem + ".partial.mcap") if final else None
     if partial:
         partial.parent.mkdir(parents=True, exist_ok=True)
@@ -144,8 +149,7 @@ def _run_local(pending: list[Case], workers: int, on_row, on_error) -> None:
             else:
                 on_row(row)
         return
-    # spawn: workers start clean (no copied numba/ROS state of this process)
-    with ProcessPoolExecutor(max_workers=min(workers, len(pending)), mp_context=get_context("spawn")) as pool:
+    with spawn_pool(min(workers, len(pending))) as pool:
         futures = {pool.submit(run_case, c): c for c in pending}
         try:
             _collect(as_completed(futures), futures, on_row, on_error)
@@ -166,22 +170,10 @@ def _collect(done_iter, cases: dict, on_row, on_error) -> None:
 
 
 def _run_dask(pending: list[Case], address: str, on_row, on_error) -> None:
-    try:
-        from distributed import Client
+    with dask_client(address) as client:
         from distributed import as_completed as dask_completed
-    except ImportError:
-        raise CommandError("--scheduler: needs the 'distributed' package (pip install distributed)") from None
-    try:
-        client = Client(address, timeout="10s")
-    except (OSError, TimeoutError, ValueError) as exc:
-        raise CommandError(f"--scheduler {address}: cannot connect ({exc})") from None
-    if client.dashboard_link:
-        write(f"Dask dashboard: {client.dashboard_link}")
-    try:
         futures = {client.submit(run_case, c, key=f"railsim-{c.id}", pure=False): c for c in pending}
         _collect(dask_completed(list(futures)), futures, on_row, on_error)
-    finally:
-        client.close()
 
 
 def run_sweep(args) -> int:
@@ -197,7 +189,7 @@ def run_sweep(args) -> int:
     pending = [c for c in sweep.cases if c.id not in done]
     total = len(sweep.cases)
     where = f"Dask scheduler {args.scheduler}" if args.scheduler else \
-        f"{min(args.workers or os.cpu_count() or 1, max(len(pending), 1))} local worker(s)"
+        f"{min(args.workers or default_workers(), max(len(pending), 1))} local worker(s)"
     print(f"sweep {sweep.name}: {total} cases, {total - len(pending)} already done, {len(pending)} to run "
           f"on {where}; output in {out.dir}", flush=True)
     count = [total - len(pending)]
@@ -225,7 +217,7 @@ def run_sweep(args) -> int:
             if args.scheduler:
                 _run_dask(pending, args.scheduler, on_row, on_error)
             else:
-                _run_local(pending, args.workers or os.cpu_count() or 1, on_row, on_error)
+                _run_local(pending, args.workers or default_workers(), on_row, on_error)
     finally:
         bar.close()
     paths = out.write_summaries()

@@ -2,8 +2,9 @@
 
     summary.parquet  one row per case: the columns of summary.csv, same order, same values
     wheels.parquet   one row per wheel of every case (a train has several): `id` and `name` of
-                     the case, `wheel` (0 = the front one), the core's per-wheel figures and, with
-                     instruments, the detector's per-wheel figures (`detector_...`)
+                     the case, `wheel` (0 = the front one), the core's per-wheel figures, with
+                     instruments the detector's per-wheel figures (`detector_...`) and, for a
+                     train passage, its ground truth (`truth_...`: wagon, load, first flat)
 
     import pandas as pd
     cases = pd.read_parquet("sweeps/NAME/summary.parquet")
@@ -26,8 +27,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 INT_COLUMNS = {"detector_peak_wheel", "detector_wheels_in_alarm", "detector_wheels_measured", "n_wheels", "steps",
-               "wheel", "detector_alarm_index", "detector_bridges_measured"}
-STRING_COLUMNS = {"id", "name", "status", "error", "recording", "detector_peak_bridge"}
+               "wheel", "detector_alarm_index", "detector_bridges_measured", "truth_wagon", "truth_axle_in_wagon",
+               "truth_n_flats"}
+STRING_COLUMNS = {"id", "name", "status", "error", "recording", "detector_peak_bridge", "truth_flat1_shape"}
 BOOL_COLUMNS = {"detector_complete"}
 
 # per wheel: the core's figures (Simulation.summary()["wheels"]) and the detector's (WheelSummary)
@@ -36,16 +38,22 @@ CORE_WHEEL = ["offset_m", "static_wheel_load_n", "mean_contact_force_n", "peak_c
               "static_rail_deflection_m", "peak_rail_deflection_m"]
 DETECTOR_WHEEL = ["static_load_n", "peak_load_n", "peak_time_s", "peak_bridge", "mean_load_n", "dynamic_ratio",
                   "alarm_level_n", "alarm_index", "bridges_measured", "complete"]
-WHEEL_COLUMNS = ["id", "name", "wheel", *CORE_WHEEL, *(f"detector_{k}" for k in DETECTOR_WHEEL)]
+# a train passage's ground truth (commands/ground_truth.py), its first flat only (the CSV has them all)
+TRUTH_WHEEL = ["wagon", "axle_in_wagon", "payload_kg", "extra_load_n", "n_flats", "flat1_length_m", "flat1_depth_m",
+               "flat1_shape", "flat1_angle_deg", "first_flat_contact_time_s"]
+WHEEL_COLUMNS = ["id", "name", "wheel", *CORE_WHEEL, *(f"detector_{k}" for k in DETECTOR_WHEEL),
+                 *(f"truth_{k}" for k in TRUTH_WHEEL)]
 
 
 def wheel_rows(summary: dict) -> list[dict]:
     """One plain dict per wheel of a run's summary (core figures, detector figures prefixed)."""
     detector = {w["wheel"]: w for w in (summary.get("instruments") or {}).get("wheels", [])}
+    truth = {w["wheel"]: w for w in summary.get("truth", [])}
     rows = []
     for w in summary.get("wheels", []):
         row = {"wheel": w["wheel"], **{k: w[k] for k in CORE_WHEEL}}
         row.update({f"detector_{k}": v for k, v in detector.get(w["wheel"], {}).items() if k in DETECTOR_WHEEL})
+        row.update({f"truth_{k}": v for k, v in truth.get(w["wheel"], {}).items() if k in TRUTH_WHEEL})
         rows.append(row)
     return rows
 

@@ -128,6 +128,12 @@ class BagWriter:
         self.raw_bytes += len(data)
         self._unflushed_raw += len(data)
 
+    def add_attachment(self, name: str, data: bytes, media_type: str, log_time_ns: int = 0) -> None:
+        """An MCAP attachment (a file carried beside the messages, e.g. a table; listed in the
+        summary's attachment index)."""
+        self._writer.add_attachment(create_time=log_time_ns, log_time=log_time_ns, name=name,
+                                    media_type=media_type, data=data)
+
     def flush(self) -> None:
         """Finish the open chunk and write everything so far to the OS (survives the process)."""
         self._writer.flush()
@@ -239,6 +245,7 @@ class Recorder:
       own (schemas, QoS, scenario, rosbag2 metadata). Without splitting the file is ``path`` itself.
       ``paths`` lists the files written.
     - ``compression``: "zstd" (default), "lz4" or "none".
+    - ``attachments``: name -> (bytes, media type), written into every file after the channels.
     - Messages are written synchronously in call order: nothing is dropped or reordered.
     """
 
@@ -246,7 +253,7 @@ class Recorder:
                  scenario_yaml: str | None = None, *, topics: Iterable[str] | None = None,
                  split_size_bytes: int | None = None, split_duration_s: float | None = None,
                  flush_interval_s: float = 1.0, compression: str = "zstd", chunk_size: int = 1 << 20,
-                 extra_metadata: Mapping[str, str] = ()):
+                 extra_metadata: Mapping[str, str] = (), attachments: Mapping[str, tuple[bytes, str]] = ()):
         if flush_interval_s <= 0:
             raise RecordingError(f"flush_interval_s must be > 0, got {flush_interval_s}")
         if split_size_bytes is not None and split_size_bytes <= 0:
@@ -267,6 +274,7 @@ class Recorder:
         for type_name in set(self.topic_types.values()):
             schemas.message_definition(type_name)  # fail now, not at the first message
         self._metadata = railsim_metadata(scenario_yaml, extra_metadata)
+        self._attachments = dict(attachments)  # name -> (data, media type), in every file
         self.split_size_bytes = split_size_bytes
         self.split_duration_ns = int(round(split_duration_s * 1e9)) if split_duration_s else None
         self.flush_interval_ns = int(round(flush_interval_s * 1e9))
@@ -292,7 +300,9 @@ class Recorder:
                         metadata=self._metadata)
         for topic, type_name in self.topic_types.items():
             bag.add_topic(topic, type_name, self._qos[topic])
-        bag.flush()  # header, scenario, schemas and channels on disk before the first message
+        for name, (data, media_type) in self._attachments.items():
+            bag.add_attachment(name, data, media_type)
+        bag.flush()  # header, scenario, schemas, channels, attachments on disk before the first message
         self.paths.append(bag.path)
         self._file_start_ns = None
         return bag

@@ -99,7 +99,10 @@ def _imu_template(frame_id: str) -> Imu:
 class InstrumentMessages:
     """The instrument topics of one InstrumentSet; same interface as MessageBuilder."""
 
-    def __init__(self, iset: InstrumentSet, frame_id: str = "world"):
+    def __init__(self, iset: InstrumentSet, frame_id: str = "world", start_s: float | None = None):
+        """start_s: the config message's stamp; None: the simulation's time, after resetting the
+        set (a train passage's set, already running on its summed probes, is neither reset nor
+        asked for a time)."""
         self.iset = iset
         self.frame_id = frame_id
         cfg = iset.config
@@ -115,7 +118,10 @@ class InstrumentMessages:
         self._vector = TemplateEncoder("geometry_msgs/msg/Vector3Stamped", _framed(Vector3Stamped, frame_id),
                                   ("vector.x", "vector.y", "vector.z"))
         self._imu = TemplateEncoder("sensor_msgs/msg/Imu", _imu_template(frame_id), ("linear_acceleration.z",))
-        self.reset()
+        if start_s is None:
+            self.reset()
+        else:
+            self._config_pending, self._config_stamp_ns = True, stamp_ns(start_s)
 
     def topic_types(self) -> dict[str, str]:
         return dict(self._types)
@@ -132,12 +138,17 @@ class InstrumentMessages:
         self._config_stamp_ns = stamp_ns(self.iset.sim.time_s)
 
     def messages(self, block) -> list[tuple[str, object, int]]:
+        end_s = float(block.probe_time_s[-1]) if len(block.probe_time_s) else self.iset.sim.time_s
+        return self.reading_messages(self.iset.process(block), end_s)
+
+    def reading_messages(self, readings: dict, end_s: float) -> list[tuple[str, object, int]]:
+        """The messages of readings the set has already processed (a train passage's), sorted by
+        stamp; the wheels that passed the site go out in one detector message stamped end_s."""
         out: list[tuple[str, object, int]] = []
         if self._config_pending:
             out.append((self._config_topic, String(data=self._config_text), self._config_stamp_ns))
             self._config_pending = False
         prefix = self.iset.config.topics.prefix
-        readings = self.iset.process(block)
         for spec in self.iset.config.instruments:
             r = readings[spec.name]
             if not r.time_s.size:
@@ -156,8 +167,7 @@ class InstrumentMessages:
                 out += [(topic, data, st) for data, st in zip(encoder.encode(stamps, values), stamps_l)]
         events = self.iset.detector.events()
         if events:
-            s = stamp_ns(max(float(block.probe_time_s[-1]), 0.0)) if len(block.probe_time_s) else stamp_ns(
-                self.iset.sim.time_s)
+            s = stamp_ns(max(end_s, 0.0))
             out.append((self._detector_topic, self._detector_message(events, s), s))
         out.sort(key=_STAMP_KEY)
         return out

@@ -373,7 +373,7 @@ class TrainParams(_Validated):
     winning; `wheels[].extra_load_n` adds a massless static force on one wheelset."""
 
     layout: Literal["single", "bogie", "wagon", "train"] = "single"
-    wagons: int = num(1, 1, 100)
+    wagons: int = num(1, 1, 150)
     axle_spacing_m: float = num(1.85, 1.0, 4.0, doc="wheelbase of a bogie (18-100 bogie: 1.85 m)")
     bogie_spacing_m: float = num(8.65, 2.0, 30.0, doc="bogie pivot spacing (4-axle gondola: 8.65 m)")
     wagon_length_m: float = num(13.92, 5.0, 40.0, doc="length over couplers (4-axle gondola: 13.92 m)")
