@@ -19,7 +19,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Header, Message, Metadata, Schema
+from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
 from ..errors import RailsimError
@@ -77,6 +77,7 @@ class _Scan:
         self.schemas: dict[int, Schema] = {}
         self.channels: dict[int, Channel] = {}
         self.metadata: list[Metadata] = []
+        self.attachments: list[Attachment] = []
         self.complete = False
         self.stopped_at: int | None = None   # byte offset where reading stopped (truncated files)
         self.reason = ""
@@ -124,6 +125,8 @@ class _Scan:
                 self._channel(Channel.read(stream))
             elif opcode == Opcode.METADATA:
                 self.metadata.append(Metadata.read(stream))
+            elif opcode == Opcode.ATTACHMENT:
+                self.attachments.append(Attachment.read(stream))
             elif opcode == Opcode.MESSAGE:
                 msg = Message.read(stream, len(body))
                 if with_messages:
@@ -172,12 +175,14 @@ class Recording:
                 self._summary = reader.get_summary()
                 self.header = reader.get_header()
                 meta = list(reader.iter_metadata()) if self._summary is not None else None
+                attachments = list(reader.iter_attachments()) if self._summary is not None else None
         except Exception:
             self._summary = None
-            meta = None
+            meta = attachments = None
         self.complete = self._summary is not None
         if self.complete:
             sch, chans, self.metadata_records = self._summary.schemas, self._summary.channels, meta
+            self.attachments = attachments
             self.truncated_reason = ""
             self.message_count = self._summary.statistics.message_count if self._summary.statistics else None
         else:
@@ -189,6 +194,7 @@ class Recording:
             if not scan.channels:
                 raise RecordingReadError(f"{self.path}: truncated MCAP file with no readable topics ({scan.reason})")
             sch, chans, self.metadata_records = scan.schemas, scan.channels, scan.metadata
+            self.attachments = scan.attachments
             self.truncated_reason = scan.reason if not scan.complete else "no summary section"
             self.message_count = count
         self.topics: dict[str, TopicInfo] = {}

@@ -21,7 +21,7 @@ class RecoverResult:
 
 
 def recover(src: str | Path, dst: str | Path | None = None, *, compression: str = "zstd") -> RecoverResult:
-    """Copy everything readable from `src` (topics, metadata, messages up to the last complete
+    """Copy everything readable from `src` (topics, metadata, attachments, messages up to the last complete
     chunk) into a complete file: `dst`, or `src` itself (through a temporary file) if None."""
     src = Path(src)
     rec = Recording(src)
@@ -35,6 +35,8 @@ def recover(src: str | Path, dst: str | Path | None = None, *, compression: str 
                 raise RecordingReadError(f"{src}: topic {info.topic} has no schema; cannot recover it")
             bag.add_topic(info.topic, info.type_name, definition=info.definition,
                           type_hash=info.type_hash, qos_yaml=info.qos_yaml)
+        for a in rec.attachments:  # e.g. a train passage's ground_truth.csv
+            bag.add_attachment(a.name, a.data, a.media_type, a.log_time)
         for m in rec.messages():
             bag.write(m.topic, m.data, m.log_time, m.publish_time)
         bag.close()

@@ -27,7 +27,7 @@ from railsim_node.sim import load_scenario
 from railsim_node.sim.train_wheels import drawn_wheels
 
 WAGONS = 2
-SETS = [f"train.layout=train", f"train.wagons={WAGONS}", "solver.dt_s=1e-4", "wheel.flats=[]",
+SETS = ["train.layout=train", f"train.wagons={WAGONS}", "solver.dt_s=1e-4", "wheel.flats=[]",
         "train.loads={seed: 3}", "vehicle.speed_kmh=90"]
 INSTRUMENT_SETS = ["defaults.rate_hz=10000"]
 PREFIX = "/railsim/instruments"
@@ -233,3 +233,15 @@ def test_the_coupled_train_and_the_single_wheel_run_as_before(tmp_path, capsys):
     assert main(["simulate", "--set", "solver.dt_s=1e-4", "--set", "solver.duration_s=0.002",
                  "--summary", str(tmp_path / "single.json")]) == 0
     assert "mode" not in json.loads((tmp_path / "single.json").read_text())
+
+
+def test_a_cut_passage_recording_recovers_with_its_ground_truth(serial, tmp_path):
+    mcap, _ = serial
+    data = mcap.read_bytes()
+    cut = tmp_path / "passage.mcap.partial"
+    cut.write_bytes(data[: len(data) * 3 // 4])
+    assert main(["recover", str(cut)]) == 0
+    with (tmp_path / "passage.mcap").open("rb") as f:
+        reader = make_reader(f)
+        attachments = {a.name: a.data.decode() for a in reader.iter_attachments()}
+    assert attachments == {"ground_truth.csv": mcap.with_name("passage.truth.csv").read_text()}
