@@ -16,6 +16,7 @@ the default instrument site (msgs_config/instruments.yaml), dt 1e-5, `--workers 
   per wheel, and the ratio between the longest and the shortest train (target within 10 %);
 - the groups' stepping time in the workers (the summary's group_wall_time_s, wall-clock: on a
   loaded machine more than its CPU time);
+- the command's own CPU time (sampled with the memory), the rest being the workers';
 - peak memory: the largest sum of the resident sizes of the command and its workers, sampled
   every 0.2 s (target < 2 GiB).
 
@@ -56,10 +57,12 @@ def case_args(wagons: int, dt_s: float, workers: int, flats: bool, rate_hz: floa
 
 
 class PeakMemory:
-    """The largest sum of resident set sizes of a process and its descendants, sampled."""
+    """The largest sum of resident set sizes of a process and its descendants, sampled; and the
+    process's own CPU time at the last sample (what is not the workers')."""
 
     def __init__(self, pid: int, period_s: float = 0.2):
         self.peak_bytes = 0
+        self.main_cpu_s = 0.0
         self._proc = psutil.Process(pid)
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, args=(period_s,), daemon=True)
@@ -69,6 +72,8 @@ class PeakMemory:
         while not self._stop.is_set():
             try:
                 procs = [self._proc, *self._proc.children(recursive=True)]
+                t = self._proc.cpu_times()
+                self.main_cpu_s = t.user + t.system
                 total = 0
                 for p in procs:
                     try:
@@ -104,7 +109,7 @@ def run_case(wagons: int, dt_s: float, workers: int, flats: bool, rate_hz: float
     flat = sum(1 for w in s["truth"] if w["n_flats"])
     return {"wagons": wagons, "wheels": s["n_wheels"], "flat_wheels": flat, "groups": s["n_groups"],
             "passage_s": s["sim_time_s"], "wall_s": wall, "ratio": s["sim_time_s"] / wall, "cpu_s": cpu,
-            "cpu_per_wheel_s": cpu / s["n_wheels"], "core_s": s["group_wall_time_s"],
+            "cpu_per_wheel_s": cpu / s["n_wheels"], "core_s": s["group_wall_time_s"], "main_cpu_s": memory.main_cpu_s,
             "steps_per_group": sum(g["steps"] for g in s["groups"]) / s["n_groups"],
             "peak_memory_mib": memory.peak_bytes / 2**20, "where": s["where"]}
 
@@ -117,6 +122,8 @@ def report(r: dict) -> None:
     print(f"     CPU {r['cpu_s']:.1f} s = {r['cpu_per_wheel_s']:.2f} s per wheel = "
           f"{r['cpu_s'] / r['groups'] / r['steps_per_group'] * 1e6:.0f} us per group step (all of the run's CPU); "
           f"the groups' stepping took {r['core_s']:.1f} s of wall time in the workers")
+    print(f"     of the CPU: {r['main_cpu_s']:.1f} s in the command's own process (planning, the instruments on the "
+          f"summed probes, the detector, the outputs), the rest in the workers (start-up and the groups)")
     print(f"     peak memory {r['peak_memory_mib']:.0f} MiB (sum of processes; target < 2048)", flush=True)
 
 

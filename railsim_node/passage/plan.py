@@ -27,9 +27,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..sim import ParameterError, Scenario
-from ..sim.params import TrackParams, TrainWheel, WheelParams
+from ..sim.params import TrackParams, TrainWheel, WagonPayload, WheelParams
 from ..sim.probes import RAIL_KINDS, Probe
 from ..sim.simulation import wheel_params
+from ..sim.train_wheels import wagon_payloads_kg
 from ..sim.vehicle import build_vehicle
 from ..sim.wheel import initial_rotation_rad
 
@@ -142,9 +143,12 @@ def _group_scenario(sc: Scenario, wagons: int, wheels: list[WheelParams], indice
                            first_flat_contact_time_s=_local_flat_time_s(wheels[i], start_s, speed),
                            extra_load_n=extra.get(i, 0.0))
                 for j, i in enumerate(indices))
+    first_wagon = indices[0] // 4
+    payloads = tuple(WagonPayload(wagon=k, payload_kg=float(kg))  # its own wagons' payloads, drawn or given
+                     for k, kg in enumerate(wagon_payloads_kg(sc.train)[first_wagon:first_wagon + wagons]))
     return dataclasses.replace(
         sc, name=f"{sc.name}_wheels_{indices[0]}-{indices[-1]}",
-        train=dataclasses.replace(sc.train, layout="train", wagons=wagons, wheels=own),
+        train=dataclasses.replace(sc.train, layout="train", wagons=wagons, wheels=own, payloads=payloads, loads=None),
         wheel=dataclasses.replace(sc.wheel, flats=()),
         vehicle=dataclasses.replace(sc.vehicle, start_position_m=start_m),
         output=dataclasses.replace(sc.output, field_rate_hz=0.0))
@@ -178,7 +182,8 @@ def plan_passage(sc: Scenario, probes: tuple[Probe, ...], probe_every: int = 1, 
         k = min(wagons_per_group, n_wagons - first_wagon)
         indices = range(first_wagon * wagon_wheels, (first_wagon + k) * wagon_wheels)
         lead_m = -first_wagon * sc.train.wagon_length_m
-        probe = dataclasses.replace(sc, train=dataclasses.replace(sc.train, layout="train", wagons=k, wheels=()))
+        probe = dataclasses.replace(sc, train=dataclasses.replace(sc.train, layout="train", wagons=k, wheels=(),
+                                                                  payloads=(), loads=None))
         vehicle = build_vehicle(probe)  # offsets and statics of a group of k wagons
         offsets = lead_m + vehicle.wheel_offset_m
         start = max(0, math.floor((site[0] - influence - x0 - lead_m) / speed / dt))

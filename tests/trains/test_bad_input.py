@@ -68,5 +68,5 @@ def test_a_3d_scene_of_a_passage(tmp_path, capsys):
 
 
 def test_the_coupled_train_beyond_its_window(tmp_path, capsys):
-    line = _refused(tmp_path, capsys, "--coupled", "--set", "train.wagons=150")
-    assert "train.wagons: 150 wagons" in line and "allowed range [1, " in line
+    line = _refused(tmp_path, capsys, "--coupled", "--set", "train.wagons=30")
+    assert "train.wagons: 30 wagons" in line and "allowed range [1, " in line

@@ -105,6 +105,10 @@ def test_the_passage_is_one_mcap_with_the_site_topics_the_detector_and_the_truth
     assert all(w["complete"] and w["bridges_measured"] > 0 for w in summary["instruments"]["wheels"])
     assert [w["wheel"] for w in summary["wheels"]] == list(range(n_wheels))
     assert summary["truth"] == _csv_rows(text, like=summary["truth"])
+    # each wagon ran with its own (drawn) payload: the detector's static loads are the truth's
+    truth_loads = [r["static_load_n"] for r in summary["truth"]]
+    assert len(set(truth_loads)) > 1
+    assert [w["static_load_n"] for w in summary["instruments"]["wheels"]] == pytest.approx(truth_loads, rel=1e-12)
     assert "solver.duration_s is not used" in summary["passage"]["solver_duration_s"]
     assert summary["status"] == "complete" and summary["sim_time_s"] == pytest.approx(summary["passage"]["end_s"])
 
@@ -245,3 +249,17 @@ def test_a_cut_passage_recording_recovers_with_its_ground_truth(serial, tmp_path
         reader = make_reader(f)
         attachments = {a.name: a.data.decode() for a in reader.iter_attachments()}
     assert attachments == {"ground_truth.csv": mcap.with_name("passage.truth.csv").read_text()}
+
+
+def test_every_wagon_of_a_passage_carries_its_own_payload():
+    """Explicit payloads of later wagons and drawn ones reach the wagons' groups (the static loads
+    the detector divides by are the ground truth's)."""
+    from railsim_node.instruments.instrument_set import probes_for
+    from railsim_node.passage import plan_passage
+    config = load_instruments(None)
+    for extra in ["train.loads={seed: 3}", "train.payloads=[{wagon: 2, payload_kg: 50000.0}]"]:
+        sc = load_scenario(None, ["train.layout=train", "train.wagons=3", extra])
+        plan = plan_passage(sc, probes_for(config, sc), config.probe_every)
+        truth = [r["static_load_n"] for r in truth_rows(sc, config)]
+        assert len(set(truth)) > 1
+        assert list(plan.static_wheel_load_n) == pytest.approx(truth, rel=1e-12)
