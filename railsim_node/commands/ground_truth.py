@@ -45,9 +45,13 @@ def instrument_positions_m(config: InstrumentConfig, scenario: Scenario) -> dict
     return out
 
 
-def truth_rows(scenario: Scenario, config: InstrumentConfig) -> list[dict]:
-    """One dict per wheel, the CSV's columns in order."""
-    wheels = resolved_wheels(scenario)
+def truth_rows(scenario: Scenario, config: InstrumentConfig, plan=None) -> list[dict]:
+    """One dict per wheel, the CSV's columns in order; with the passage's plan (PassagePlan), its
+    wheel offsets and static loads (found wagon by wagon, the whole train's vehicle not built)."""
+    if plan is None:
+        wheels = resolved_wheels(scenario)
+    else:
+        wheels = resolved_wheels(scenario, plan.wheel_offset_m, plan.static_wheel_load_n)
     flat_slots = max([1] + [len(w.flats) for w in wheels])
     x0, speed = scenario.vehicle.start_position_m, scenario.vehicle.speed_m_s
     sites = instrument_positions_m(config, scenario)

@@ -91,7 +91,7 @@ class PassageRun:
         self.config = config
         self.plan = plan_passage(scenario, probes_for(config, scenario), config.probe_every)
         self.passage = Passage(self.plan, config)
-        self.truth = truth_rows(scenario, config)
+        self.truth = truth_rows(scenario, config, self.plan)
         self.truth_text = truth_csv(self.truth)
         self.workers, self.scheduler = workers, scheduler
         self.wheels: list[dict] = []

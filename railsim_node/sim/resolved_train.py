@@ -33,10 +33,13 @@ class WheelRecord:
     flats: tuple[FlatRecord, ...]
 
 
-def resolved_wheels(sc: Scenario) -> list[WheelRecord]:
-    """Every wheel of the scenario's train with its flats and load, explicit or drawn."""
-    vehicle = build_vehicle(sc)
-    loads = vehicle.static_wheel_loads_n()
+def resolved_wheels(sc: Scenario, offsets_m=None, static_loads_n=None) -> list[WheelRecord]:
+    """Every wheel of the scenario's train with its flats and load, explicit or drawn. Given
+    offsets_m and static_loads_n (a train passage's plan has them, wagon by wagon), the whole
+    train's vehicle is not built (its cost grows with the cube of the train's length)."""
+    if offsets_m is None or static_loads_n is None:
+        vehicle = build_vehicle(sc)
+        offsets_m, static_loads_n = vehicle.wheel_offset_m, vehicle.static_wheel_loads_n()
     payloads = wagon_payloads_kg(sc.train)
     extra = {w.index: w.extra_load_n for w in sc.train.wheels}
     per_wagon = 4 if sc.train.layout in ("wagon", "train") else sc.train.n_wheels
@@ -45,8 +48,8 @@ def resolved_wheels(sc: Scenario) -> list[WheelRecord]:
         wagon = i // per_wagon
         flats = tuple(FlatRecord(f.length_m, float(flat_depth_m(wp.radius_m, f)), f.shape, f.angle_deg)
                       for f in wp.flats)
-        records.append(WheelRecord(index=i, wagon=wagon, axle=i % per_wagon, offset_m=float(vehicle.wheel_offset_m[i]),
-                                   static_load_n=float(loads[i]), payload_kg=float(payloads[wagon]),
+        records.append(WheelRecord(index=i, wagon=wagon, axle=i % per_wagon, offset_m=float(offsets_m[i]),
+                                   static_load_n=float(static_loads_n[i]), payload_kg=float(payloads[wagon]),
                                    extra_load_n=extra.get(i, 0.0),
                                    first_flat_contact_time_s=wp.first_flat_contact_time_s, flats=flats))
     return records

@@ -68,5 +68,6 @@ def test_a_3d_scene_of_a_passage(tmp_path, capsys):
 
 
 def test_the_coupled_train_beyond_its_window(tmp_path, capsys):
-    line = _refused(tmp_path, capsys, "--coupled", "--set", "train.wagons=30")
-    assert "train.wagons: 30 wagons" in line and "allowed range [1, " in line
+    """77 wagons: one more than the one-window train of track.window_sleepers = 40 holds."""
+    line = _refused(tmp_path, capsys, "--coupled", "--set", "train.wagons=77")
+    assert "train.wagons: 77 wagons" in line and "allowed range [1, 76]" in line

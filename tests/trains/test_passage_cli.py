@@ -260,6 +260,9 @@ def test_every_wagon_of_a_passage_carries_its_own_payload():
     for extra in ["train.loads={seed: 3}", "train.payloads=[{wagon: 2, payload_kg: 50000.0}]"]:
         sc = load_scenario(None, ["train.layout=train", "train.wagons=3", extra])
         plan = plan_passage(sc, probes_for(config, sc), config.probe_every)
-        truth = [r["static_load_n"] for r in truth_rows(sc, config)]
+        truth = [r["static_load_n"] for r in truth_rows(sc, config)]  # the whole train's vehicle
         assert len(set(truth)) > 1
         assert list(plan.static_wheel_load_n) == pytest.approx(truth, rel=1e-12)
+        by_wagon = truth_rows(sc, config, plan)  # what a passage writes: from the plan, wagon by wagon
+        assert [r["static_load_n"] for r in by_wagon] == pytest.approx(truth, rel=1e-12)
+        assert [r["offset_m"] for r in by_wagon] == pytest.approx([r["offset_m"] for r in truth_rows(sc, config)])
