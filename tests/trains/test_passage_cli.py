@@ -266,3 +266,28 @@ def test_every_wagon_of_a_passage_carries_its_own_payload():
         by_wagon = truth_rows(sc, config, plan)  # what a passage writes: from the plan, wagon by wagon
         assert [r["static_load_n"] for r in by_wagon] == pytest.approx(truth, rel=1e-12)
         assert [r["offset_m"] for r in by_wagon] == pytest.approx([r["offset_m"] for r in truth_rows(sc, config)])
+
+
+def test_sigint_stops_a_passage_between_two_groups_with_whole_files(tmp_path):
+    """As any offline run: the signal is acted on between two groups, the files are closed whole
+    and say how far they got (summary status "interrupted"), exit code 130."""
+    mcap, summary = tmp_path / "p.mcap", tmp_path / "p.json"
+    args = [a if a != f"train.wagons={WAGONS}" else "train.wagons=3" for a in _args("--mcap", mcap, "--summary",
+                                                                                    summary, "--workers", "1")]
+    proc = subprocess.Popen([sys.executable, "-m", "railsim_node.cli", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    partial = tmp_path / "p.mcap.partial"
+    deadline = time.monotonic() + 300
+    while proc.poll() is None and not partial.exists() and time.monotonic() < deadline:
+        time.sleep(0.05)  # the recording is opened once the first group is in (no event to wait on)
+    assert partial.exists(), proc.communicate()
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=300)
+    assert proc.returncode == 130, stderr
+    s = json.loads(summary.read_text())
+    assert s["status"] == "interrupted" and s["passage"]["groups_run"] < 3
+    assert s["sim_time_s"] < s["passage"]["end_s"]
+    with mcap.open("rb") as f:
+        assert make_reader(f).get_summary() is not None  # closed whole
+    assert not partial.exists()
