@@ -250,71 +250,33 @@ def _close_all(sinks: list[Sink], failed: str | None = None) -> None:
         raise error
 
 
-TRUTH_TOPIC = "/railsim/train/ground_truth"
-TRUTH_ATTACHMENT = "ground_truth.csv"
-PASSAGE_CLOCK_PERIOD_S = 0.1  # /clock of a passage recording: every 0.1 s of sim time, as the node's chunks
-
-
 class PassageMcapSink(_RecordingSink):
-    """`railsim simulate --mcap FILE` of a train passage (railsim_node.passage): the site's topics
-    over the whole passage, no per-wheel topics (they would be 5 per wheel, 1,500 at 300 wheels).
-
-    Topics: the instruments' (`railsim_node.ros.instrument_messages`: {prefix}/{name}/..., the
-    latched {prefix}/config, {prefix}/detector with one DiagnosticStatus per wheel that has passed
-    the site), `/railsim/scenario` (latched YAML, as the node's), `/railsim/train/ground_truth`
-    (latched std_msgs/String: the ground-truth CSV, commands/ground_truth.py) and `/clock` every
-    PASSAGE_CLOCK_PERIOD_S. The same CSV is the attachment `ground_truth.csv`. Built once the
-    passage's InstrumentSet exists (after the first group); `write` takes each group's newly
-    final block and the readings the passage made of it, in order."""
+    """`railsim simulate --mcap FILE` of a train passage (railsim_node.passage): the messages of
+    railsim_node.ros.passage_messages.PassageMessages (the site's topics, the detector, the latched
+    scenario and ground truth, /clock), the bytes the node publishes when it plays the passage;
+    the ground-truth CSV is also the attachment `ground_truth.csv`. Built once the passage's
+    InstrumentSet exists (after the first group); `write` takes each group's newly final block
+    and the readings the passage made of it, in order."""
 
     def __init__(self, path: Path, scenario, iset, truth_csv: str, **recorder_options):
-        from std_msgs.msg import String
+        from .ros.passage_messages import TRUTH_ATTACHMENT, PassageMessages
 
-        from .ros.instrument_messages import InstrumentMessages
-        from .ros.messages import clock_message
-        from .ros.topics import load_topic_map
-
-        tm = load_topic_map()
-        self._clock_message = clock_message
-        self.builder = InstrumentMessages(iset, tm.frame_id, start_s=0.0)
-        scenario_spec, clock_spec = tm["scenario"], tm["clock"]
-        self._clock_topic = clock_spec.name
-        types = {scenario_spec.name: scenario_spec.type, TRUTH_TOPIC: "std_msgs/msg/String",
-                 clock_spec.name: clock_spec.type, **self.builder.topic_types()}
-        qos = {scenario_spec.name: scenario_spec.qos_profile(), TRUTH_TOPIC: scenario_spec.qos_profile(),
-               clock_spec.name: clock_spec.qos_profile(), **self.builder.qos()}
-        yaml_text = scenario_to_yaml(scenario)
-        self.recorder = Recorder(path, types, qos, yaml_text,
+        self.iset = iset
+        self.messages = PassageMessages(scenario, iset.config, truth_csv)
+        self.recorder = Recorder(path, self.messages.topic_types(), self.messages.qos(),
+                                 self.messages.scenario_yaml,
                                  attachments={TRUTH_ATTACHMENT: (truth_csv.encode(), "text/csv")}, **recorder_options)
-        self._clock_ticks = 0  # /clock written at k PASSAGE_CLOCK_PERIOD_S, k = 1 .. this
-        self._last_ns = 0
-        self._guard(lambda: (self.recorder.write(scenario_spec.name, String(data=yaml_text), 0),
-                             self.recorder.write(TRUTH_TOPIC, String(data=truth_csv), 0)))
+        self._guard(lambda: self._write_all(self.messages.latched()))
 
     def write(self, block, readings: dict) -> None:
         """block: a passage.ProbeBlock (its probe_time_s); readings: the set's output of it."""
-        if not len(block.probe_time_s):
-            return
-        end_s = float(block.probe_time_s[-1])
-        msgs = self.builder.reading_messages(readings, end_s)
-        self._last_ns = int(round(end_s * 1e9))
-        while (t_ns := int(round((self._clock_ticks + 1) * PASSAGE_CLOCK_PERIOD_S * 1e9))) <= self._last_ns:
-            msgs.append((self._clock_topic, self._clock_message(t_ns), t_ns))
-            self._clock_ticks += 1
-        msgs.sort(key=lambda m: m[2])  # stable: at one stamp the instruments before /clock
-        self._guard(lambda: self._write_all(msgs))
+        self._guard(lambda: self._write_all(self.messages.group(self.iset, block, readings)))
 
     def _write_all(self, msgs) -> None:
-        rec = self.recorder
-        for topic, msg, stamp in msgs:
-            if isinstance(msg, bytes):
-                rec.write_wire(topic, msg, stamp)
-            else:
-                rec.write(topic, msg, stamp)
+        for topic, data, stamp in msgs:
+            self.recorder.write_wire(topic, data, stamp)
 
     def close(self) -> None:
         """The passage's end on /clock, then the file's summary."""
-        t_ns = self._last_ns
-        if t_ns > int(round(self._clock_ticks * PASSAGE_CLOCK_PERIOD_S * 1e9)):
-            self._guard(lambda: self.recorder.write(self._clock_topic, self._clock_message(t_ns), t_ns))
+        self._guard(lambda: self._write_all(self.messages.end()))
         super().close()

@@ -37,6 +37,7 @@ class NodeStatus:
     pending_rebuild: bool
     chunk: ChunkStats = ChunkStats()
     failure: str | None = None  # the solver's message after a failure
+    extra: tuple[tuple[str, str], ...] = ()  # more (key, value) pairs, after the fixed ones (a passage's)
 
 
 def status_values(s: NodeStatus) -> dict[str, str]:
@@ -56,6 +57,7 @@ def status_values(s: NodeStatus) -> dict[str, str]:
         "newton_iterations_max": str(c.newton_iterations_max),
         "contact": "in_contact" if c.in_contact else "lost",
         "pending_rebuild": str(s.pending_rebuild).lower(),
+        **dict(s.extra),
     }
 
 

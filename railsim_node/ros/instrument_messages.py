@@ -59,6 +59,13 @@ def instrument_topics(config: InstrumentConfig) -> dict[str, str]:
     return out
 
 
+def instrument_qos(config: InstrumentConfig) -> dict[str, QoS]:
+    """topic -> QoS of every instrument topic: the config latched, the rest as the file says."""
+    data_qos = QoS(**(config.topics.qos or {}))
+    latched = f"{config.topics.prefix}/config"
+    return {t: (_LATCHED if t == latched else data_qos) for t in instrument_topics(config)}
+
+
 def config_yaml(iset: InstrumentSet) -> str:
     cfg, spacing = iset.config, iset.sim.scenario.track.sleeper_spacing_m
     items = []
@@ -107,11 +114,9 @@ class InstrumentMessages:
         self.frame_id = frame_id
         cfg = iset.config
         self._types = instrument_topics(cfg)
-        q = cfg.topics.qos or {}
-        data_qos = QoS(**q)
         prefix = cfg.topics.prefix
         self._config_topic, self._detector_topic = f"{prefix}/config", f"{prefix}/detector"
-        self._qos = {t: (_LATCHED if t == self._config_topic else data_qos) for t in self._types}
+        self._qos = instrument_qos(cfg)
         self._config_text = config_yaml(iset)
         self._wrench = TemplateEncoder("geometry_msgs/msg/WrenchStamped", _framed(WrenchStamped, frame_id),
                                   ("wrench.force.z",))

@@ -10,6 +10,9 @@ layout (messages.py) and no parameter list (params.py, declared by node_paramete
 
 Services (std_srvs/srv/Trigger): ~/pause, ~/resume, ~/reset (t = 0; rebuilds the Simulation if
 physical parameters changed), ~/step (one chunk while paused).
+
+A train (`train.layout: train`) is played as its passage instead (passage_player.py: the groups
+computed ahead on worker processes, the offline recording's messages paced by the same Pacer).
 """
 
 from __future__ import annotations
@@ -40,6 +43,7 @@ from .node_parameters import (check_change, check_overrides, check_params_files,
 from .node_outputs import NodeOutputs, OutputError, SinkSettings
 from .pacer import RATE_WINDOW_S, FactorMeter, Pacer
 from .params import SCENARIO_KEYS, build_scenario
+from .passage_player import PassagePlayer, plays_passage
 from .topics import load_topic_map
 
 NODE_NAME = "railsim_node"
@@ -58,14 +62,18 @@ class RailsimNode(Node):
         scenario = build_scenario(p("scenario_file"), p("scenario_set"), self._physical)
         self._pending_rebuild = False
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.done = False
+        self.exit_code = 0
+        self.player: PassagePlayer | None = None
+        if plays_passage(scenario):
+            self._start_passage(scenario)
+            return
         cost_per_step_s = self._build(scenario)
         self.pacer = Pacer(self.sim.dt_s, cost_per_step_s)
         self.out = NodeOutputs(SinkSettings.from_parameters(p), self.builder, self.create_publisher,
                                warn=self.get_logger().warning)
         self.out.open_sinks(self.sim)  # a failure leaves no file behind
         self.state = "paused" if p("start_paused") else "running"
-        self.done = False
-        self.exit_code = 0
         self._factors = FactorMeter()
         self._last_chunk = ChunkStats()
         self._failure = None
@@ -85,6 +93,21 @@ class RailsimNode(Node):
             + (f", recording to {recorder.paths[0]}" if recorder else "")
             + (f", view to {self.out.rerun.path}" if self.out.rerun is not None and self.out.rerun.path else ""))
 
+    def _start_passage(self, scenario) -> None:
+        """A train: the node plays its passage (passage_player.py) instead of stepping one window."""
+        self.player = PassagePlayer(self, scenario, self.topic_map, self._passage_ended)
+        self.out = self.player.out
+        for name, cb in (("pause", self.player.srv_pause), ("resume", self.player.srv_resume),
+                         ("reset", self.player.srv_unavailable), ("step", self.player.srv_unavailable)):
+            self.create_service(Trigger, f"~/{name}", cb)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._timer = self.create_timer(self._p("chunk_period_s"), self._tick, clock=self._steady)
+
+    def _passage_ended(self, code: int) -> None:
+        self.exit_code = code
+        if code or self._p("exit_on_done"):
+            self.done = True
+
     # --- parameters -----------------------------------------------------------------------------
 
     def _p(self, name: str):
@@ -103,10 +126,15 @@ class RailsimNode(Node):
 
     def _on_set_parameters(self, params) -> SetParametersResult:
         change = check_change(params, self._physical, self._p("scenario_file"), self._p("scenario_set"))
-        if change.reason is not None:
-            return SetParametersResult(successful=False, reason=change.reason)
+        reason = change.reason or (self.player.refusal(change) if self.player is not None else None)
+        if reason is not None:
+            return SetParametersResult(successful=False, reason=reason)
         if change.chunk_period_s is not None:
             self._reset_timer(change.chunk_period_s)
+        if self.player is not None:
+            if change.real_time_factor is not None:
+                self.player.reanchor()
+            return SetParametersResult(successful=True)
         if change.real_time_factor is not None:  # the new target counts from now
             self.pacer.reanchor(time.monotonic(), self.sim.steps)
         if change.physical is not None:
@@ -150,10 +178,13 @@ class RailsimNode(Node):
         return max(0, int(round(d / self.sim.dt_s)) - self.sim.steps)
 
     def _tick(self) -> None:
-        if self.state != "running":
+        if self.player is None and self.state != "running":
             return
         try:
-            self._tick_running()
+            if self.player is not None:
+                self.player.tick()
+            else:
+                self._tick_running()
         except RCLError:
             if self.context.ok():
                 raise
@@ -164,6 +195,10 @@ class RailsimNode(Node):
     def _output_failed(self, exc: OutputError) -> None:
         """A file could not be written (a full disk): the outputs are closed (NodeOutputs), the run
         ends with a non-zero exit whatever exit_on_done says: what follows would not be recorded."""
+        if self.player is not None:
+            self.get_logger().error(f"{exc}; stopping (what was written before is kept)")
+            self.exit_code, self.done = 1, True
+            return
         self._failure = str(exc)
         self.state = "failed"
         self.get_logger().error(f"{exc}; stopping (what was written before is kept; `railsim recover` "
@@ -381,6 +416,8 @@ def _run(args) -> int:
         code = 1
     finally:
         if node is not None:
+            if node.player is not None:
+                node.player.close()
             try:
                 node.out.close_sinks()
             except OutputError as exc:

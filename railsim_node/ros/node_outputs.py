@@ -72,10 +72,12 @@ class NodeOutputs:
         self._clock_topics = builder.topic_of("clock")
         self._diagnostics_topics = builder.topic_of("diagnostics")
 
-    def open_sinks(self, sim) -> None:
+    def open_sinks(self, sim, attachments=()) -> None:
         """Open the recording and the view of a new run. Every file is checked first (none is
         replaced, each can be made); then both are opened, and if either still fails the files
-        this call made are removed: a failed start leaves the directory as it was."""
+        this call made are removed: a failed start leaves the directory as it was. `sim` gives the
+        scenario (only its `.scenario` is read while the view is off); `attachments` go into the
+        recording (Recorder's name -> (bytes, media type))."""
         topics = self._checked_record_options()
         modes = self._checked_rerun_modes()
         run = self._run_count
@@ -91,7 +93,7 @@ class NodeOutputs:
         self._run_count = run + 1
         try:
             if mcap is not None:
-                self.recorder = self._open_recorder(sim, mcap, topics)
+                self.recorder = self._open_recorder(sim, mcap, topics, attachments)
             if modes:
                 self.rerun = self._open_rerun(sim, modes, rrd)
         except BaseException:
@@ -182,7 +184,7 @@ class NodeOutputs:
             self._connect_checked = False
         return self._connect_checked
 
-    def _open_recorder(self, sim, path: Path, topics) -> Recorder:
+    def _open_recorder(self, sim, path: Path, topics, attachments=()) -> Recorder:
         s = self.settings
         split_mb, split_s = float(s.record_split_size_mb), float(s.record_split_duration_s)
         try:
@@ -191,7 +193,7 @@ class NodeOutputs:
                             topics=topics, compression=s.record_compression,
                             split_size_bytes=int(split_mb * 1e6) if split_mb > 0 else None,
                             split_duration_s=split_s if split_s > 0 else None,
-                            flush_interval_s=float(s.record_flush_interval_s))
+                            flush_interval_s=float(s.record_flush_interval_s), attachments=attachments)
         except OSError as exc:
             raise ParameterError(f"parameter record_path: cannot write {path}: {exc.strerror}") from None
 
@@ -212,19 +214,22 @@ class NodeOutputs:
 
     def publish_block(self, block) -> None:
         """Publish every message of a block, record the same bytes, and draw the block."""
-        pubs, rec = self.pubs, self.recorder
-        entries = wire_messages(self.builder, block)  # (topic, exact wire bytes, stamp ns)
-        if rec is None:
-            for topic, data, _ in entries:
-                pubs[topic].publish(data)
-        else:
-            with self._writing(rec):
-                for topic, data, stamp in entries:
-                    pubs[topic].publish(data)
-                    rec.write_wire(topic, data, stamp)
+        self.publish_wire(wire_messages(self.builder, block))
         if self.rerun is not None:
             with self._writing(self.rerun):
                 self.rerun.write(block)
+
+    def publish_wire(self, entries) -> None:
+        """Publish (topic, exact wire bytes, stamp ns) entries in order and record the same bytes."""
+        pubs, rec = self.pubs, self.recorder
+        if rec is None:
+            for topic, data, _ in entries:
+                pubs[topic].publish(data)
+            return
+        with self._writing(rec):
+            for topic, data, stamp in entries:
+                pubs[topic].publish(data)
+                rec.write_wire(topic, data, stamp)
 
     def publish_clock(self, sim_time_s: float) -> None:
         t_ns = stamp_ns(sim_time_s)

@@ -53,12 +53,13 @@ SCENARIO_KEYS: dict[str, tuple[str, str, tuple[float, float] | None, str]] = {
 # Parameters that only take effect when the Simulation is rebuilt (at the next reset).
 REBUILD = set(SCENARIO_KEYS) - {"duration_s"}
 
-STARTUP_ONLY = {"scenario_file", "scenario_set", "topic_map", "instruments_file", "record_path", "record_topics",
-                "record_compression", "record_split_size_mb", "record_split_duration_s",
+STARTUP_ONLY = {"scenario_file", "scenario_set", "topic_map", "instruments_file", "workers", "record_path",
+                "record_topics", "record_compression", "record_split_size_mb", "record_split_duration_s",
                 "record_flush_interval_s", "rerun", "rerun_path", "rerun_url", "rerun_bind",
                 "rerun_scale", "rerun_calm_every"}
 
 DEFAULT_RECORD_PATH = "recordings/{scenario}-{utc}.mcap"
+WORKERS_RANGE = (1, 64)  # processes computing a train passage's groups ahead
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,9 @@ NODE_SETTINGS = [
     NodeSetting("topic_map", "", "topic map YAML; '' = msgs_config/topics.yaml (start-up only)"),
     NodeSetting("instruments_file", "", "wayside instruments YAML (e.g. msgs_config/instruments.yaml): their "
                                         "topics under /railsim/instruments; '' = none (start-up only)"),
+    NodeSetting("workers", 1, "a train passage (train.layout train): local processes computing its wheel groups "
+                           "ahead, [1, 64] (never the node's own process: it would stall the timer; start-up only)",
+                WORKERS_RANGE),
     NodeSetting("record_path", DEFAULT_RECORD_PATH,
                 "MCAP recording of every published topic; {scenario} and {utc} are filled in; "
                 "'' = no recording (start-up only)"),

@@ -1,0 +1,338 @@
+"""The node playing a train passage (`train.layout: train`, as `railsim simulate` decides one): the
+wheel groups computed ahead on local processes, their messages published at real_time_factor.
+
+PassageFeed, a thread of the node's process, streams the passage (railsim_node.passage) with its
+groups run on `workers` spawned processes (passage_workers.py), never in the node's process: the
+core holds the GIL for a whole step() call and would stall the node's timer. The workers end with
+the feed (a node stopped mid-passage leaves none computing); one that dies fails the passage. It turns each
+group's newly final stretch into wire messages with the code of the offline recording
+(passage_messages.py), so the node publishes and records the bytes `railsim simulate --mcap`
+writes. PassagePlayer, on the node's timer, lets them out as the Pacer says (pacer.py, in steps
+of the scenario's dt): every message once, in the stream's order.
+
+When to start at real_time_factor r > 0: once the passage computed ahead, A seconds of sim time,
+lets the rest play without stalling at the compute rate C measured so far (sim s per wall s since
+the node started computing): A >= T (1 - C / r) for a passage of T s (nothing more when C >= r),
+plus one group's mean stretch for the lumps in which groups arrive. r = 0 publishes what is final
+at once. If the computation still falls behind, the player publishes what is final, reports the
+state `stalled` (/diagnostics WARN) and goes on at r from there when more is final (no catch-up
+burst). /diagnostics adds ahead_s (computed and not yet published), computed_s, passage_end_s,
+groups_done, n_groups, compute_factor (C) and stalls to the node's values.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import replace
+from typing import Callable
+
+from ..commands.ground_truth import truth_csv, truth_rows
+from ..commands.passage_run import check_site
+from ..instruments import load_instruments
+from ..instruments.instrument_set import probes_for
+from ..passage import Passage, plan_passage
+from ..sim import ParameterError, SimulationError
+from .diagnostics import NodeStatus
+from .node_outputs import NodeOutputs, SinkSettings
+from .pacer import FactorMeter, Pacer
+from .params import WORKERS_RANGE
+from .passage_messages import TRUTH_ATTACHMENT, PassageMessages, Wire
+from .passage_workers import passage_pool
+from .topics import TopicMap
+
+INITIAL_COST_PER_STEP_S = 1e-5  # publishing cost per dt step until measured (the pacer's budget)
+FEED_JOIN_S = 1.0  # at shutdown, how long to wait for the feed thread (it stops between groups)
+UNAVAILABLE = "a train passage plays once: ~/reset and ~/step are not available (restart the node)"
+
+
+def plays_passage(scenario) -> bool:
+    """The node plays a passage where `railsim simulate` runs one: a train of wagons."""
+    return scenario.train.layout == "train"
+
+
+def checked_workers(value) -> int:
+    lo, hi = WORKERS_RANGE
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) \
+            or not lo <= value <= hi:
+        raise ParameterError(f"parameter workers: {value!r} must be a whole number in [{lo:g}, {hi:g}]")
+    return int(value)
+
+
+class PassageFeed:
+    """The passage's messages, computed ahead in a thread; `take` hands them out in order."""
+
+    def __init__(self, plan, config, messages: PassageMessages, workers: int):
+        self.plan = plan
+        self._passage = Passage(plan, config)
+        self._messages = messages
+        self.workers = min(workers, len(plan.groups))
+        self.dt_s = plan.scenario.solver.dt_s
+        self._lock = threading.Lock()
+        self._pending: deque[Wire] = deque()  # final and not yet taken, in publishing order
+        self.computed_steps = 0  # the passage is final up to this step
+        self.groups_done = 0
+        self.complete = False  # every group in and the passage's end on /clock queued
+        self.failure: str | None = None  # one line: why the passage cannot go on
+        self.started_s = 0.0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="railsim passage feed", daemon=True)
+
+    def start(self, now_s: float) -> None:
+        self.started_s = now_s
+        self._thread.start()
+
+    def stop(self) -> None:
+        """Ask the thread to stop after the current group; wait for it briefly (its workers die
+        with it, at the latest when this process ends)."""
+        self._stop.set()
+        if self._thread.is_alive():
+            self._thread.join(FEED_JOIN_S)
+
+    def compute_factor(self, now_s: float) -> float:
+        """Sim seconds computed per wall second since the start."""
+        wall = now_s - self.started_s
+        return self.computed_steps * self.dt_s / wall if wall > 0 else 0.0
+
+    def take(self, up_to_ns: int | None) -> list[Wire]:
+        """The pending messages stamped up to `up_to_ns` (None: all)."""
+        out = []
+        with self._lock:
+            q = self._pending
+            while q and (up_to_ns is None or q[0][2] <= up_to_ns):
+                out.append(q.popleft())
+        return out
+
+    @property
+    def drained(self) -> bool:
+        with self._lock:
+            return self.complete and not self._pending
+
+    def _add(self, msgs: list[Wire], block=None) -> None:
+        with self._lock:
+            self._pending.extend(msgs)
+            if block is not None:
+                self.groups_done += 1
+                if len(block.probe_time_s):
+                    self.computed_steps = int(round(float(block.probe_time_s[-1]) / self.dt_s))
+
+    def _run(self) -> None:
+        try:
+            with passage_pool(self.workers) as map_:
+                stream = self._passage.stream(map=map_)
+                try:
+                    for block, readings, _ in stream:
+                        self._add(self._messages.group(self._passage.instrument_set, block, readings), block)
+                        if self._stop.is_set():
+                            return
+                finally:
+                    stream.close()
+            self._add(self._messages.end())
+            self.complete = True
+        except SimulationError as exc:
+            self.failure = f"a wheel group failed: {exc}"
+        except BrokenProcessPool:
+            self.failure = "workers: a worker process died (killed or out of memory); the passage cannot go on"
+        except Exception as exc:  # a worker that died twice, a file the groups cannot read: said in one line
+            text = str(exc).strip().splitlines()
+            self.failure = text[0] if text else type(exc).__name__
+
+
+class _NodeTopics:
+    """The passage's topics and the node's own /diagnostics, read as NodeOutputs reads a builder
+    (the passage's /clock is among its messages, not the node's per chunk)."""
+
+    def __init__(self, messages: PassageMessages, topic_map: TopicMap):
+        self._types, self._qos = messages.topic_types(), messages.qos()
+        self._diagnostics = []
+        if "diagnostics" in topic_map and topic_map["diagnostics"].enabled:
+            spec = topic_map["diagnostics"]
+            self._types[spec.name], self._qos[spec.name] = spec.type, spec.qos_profile()
+            self._diagnostics = [spec.name]
+
+    def topic_types(self) -> dict[str, str]:
+        return dict(self._types)
+
+    def qos(self) -> dict:
+        return dict(self._qos)
+
+    def topic_of(self, key: str) -> list[str]:
+        return list(self._diagnostics) if key == "diagnostics" else []
+
+
+class _Run:
+    """What NodeOutputs reads of a run when the view is off: its scenario."""
+
+    def __init__(self, scenario):
+        self.scenario = scenario
+
+
+class PassagePlayer:
+    """The node's passage: the feed, the outputs, the pacing; `tick` on the node's timer."""
+
+    def __init__(self, node, scenario, topic_map: TopicMap, on_end: Callable[[int], None]):
+        p = lambda name: node.get_parameter(name).value  # noqa: E731
+        self._p, self._log, self._on_end = p, node.get_logger(), on_end
+        workers = checked_workers(p("workers"))
+        config = load_instruments(p("instruments_file") or None)
+        check_site(scenario, config)
+        if not p("instruments_file"):
+            self._log.info("train passage: no instruments_file given: the default site, msgs_config/instruments.yaml")
+        truth = truth_csv(truth_rows(scenario, config))
+        self.messages = PassageMessages(scenario, config, truth, topic_map)
+        plan = plan_passage(scenario, probes_for(config, scenario), config.probe_every)
+        self.feed = PassageFeed(plan, config, self.messages, workers)
+        self.dt_s = scenario.solver.dt_s
+        self.end_steps = plan.end_step
+        settings = SinkSettings.from_parameters(p)
+        if settings.rerun and settings.rerun != "off":
+            self._log.info("rerun: a train passage runs its wagons in separate windows and has no one 3D scene; "
+                           "the view is off")
+        self.out = NodeOutputs(replace(settings, rerun="off"), _NodeTopics(self.messages, topic_map),
+                               node.create_publisher, warn=self._log.warning)
+        self.out.open_sinks(_Run(scenario), attachments={TRUTH_ATTACHMENT: (truth.encode(), "text/csv")})
+        self.pacer = Pacer(self.dt_s, INITIAL_COST_PER_STEP_S)
+        self._factors = FactorMeter()
+        self.published_steps = 0
+        self.phase = "computing"  # computing (not enough ahead yet) | playing | stalled | done | failed
+        self.paused = bool(p("start_paused"))
+        self.stalls = 0
+        self.lag_s = 0.0
+        self._failure: str | None = None
+        self.out.publish_wire(self.messages.latched())
+        self.feed.start(time.monotonic())
+        self._log.info(f"train passage {scenario.name}: {plan.n_wheels} wheels in {len(plan.groups)} groups, "
+                       f"{self.end_steps * self.dt_s:.3f} s, computed on {self.feed.workers} worker process(es)"
+                       + (f", recording to {self.out.recorder.paths[0]}" if self.out.recorder else ""))
+        self.publish_diagnostics()
+
+    # --- playing ------------------------------------------------------------------------------------
+
+    @property
+    def sim_time_s(self) -> float:
+        return self.published_steps * self.dt_s
+
+    def tick(self) -> None:
+        if self.paused or self.phase in ("done", "failed"):
+            return
+        now = time.monotonic()
+        if self.feed.failure is not None:
+            self._fail(self.feed.failure)
+            return
+        rtf = float(self._p("real_time_factor"))
+        if self.phase == "computing":
+            if not self._lead_suffices(now, rtf):
+                self.publish_diagnostics()
+                return
+            self.phase = "playing"
+            self.reanchor(now)
+        self._factors.running(now, time.process_time(), self.sim_time_s)
+        self._play(now, rtf)
+        if self.feed.drained and self.published_steps >= self.feed.computed_steps:
+            self.out.publish_wire(self.feed.take(None))  # anything stamped at the very end
+            self.phase = "done"
+            self.publish_diagnostics()
+            self._log.info(f"done: the passage's {self.sim_time_s:.4f} s published ({self.stalls} stall(s))")
+            self._on_end(0)
+            return
+        self.publish_diagnostics()
+
+    def _lead_suffices(self, now: float, rtf: float) -> bool:
+        """The start rule (module docstring)."""
+        feed = self.feed
+        if rtf <= 0 or feed.complete:
+            return True
+        if feed.groups_done == 0:
+            return False
+        total_s, ahead_s = self.end_steps * self.dt_s, feed.computed_steps * self.dt_s
+        rate = feed.compute_factor(now)
+        needed_s = total_s * (1.0 - rate / rtf) if rate < rtf else 0.0
+        return ahead_s >= needed_s + ahead_s / feed.groups_done
+
+    def _play(self, now: float, rtf: float) -> None:
+        """Publish what the pacer lets out of what is final."""
+        want = self.pacer.plan(now, self.published_steps, rtf, float(self._p("chunk_period_s")))
+        steps = min(want.steps, self.feed.computed_steps - self.published_steps)
+        if steps > 0:
+            started = time.perf_counter()
+            self.published_steps += steps
+            self.out.publish_wire(self.feed.take(int(round(self.sim_time_s * 1e9))))
+            self.pacer.chunk_ran(steps, time.perf_counter() - started)
+            self._factors.chunk_done(time.monotonic(), self.sim_time_s)
+        short = rtf > 0 and steps < want.steps and not self.feed.complete
+        # the sim time the real-time target is ahead of what went out (the pacer's cap, and the
+        # computation when it is behind)
+        self.lag_s = want.lag_s + (want.steps - steps) * self.dt_s * short
+        if short:  # the computation is behind: go on at rtf from what is final, no catch-up burst
+            self.stalls += self.phase != "stalled"
+            self.reanchor(now)
+        elif self.pacer.end_tick(want, time.monotonic(), self.published_steps):
+            self._log.warning(f"cannot keep up with real_time_factor {rtf:g} publishing the passage; "
+                              f"running at the best rate, see /diagnostics")
+        self.phase = "stalled" if short else "playing"
+
+    def reanchor(self, now: float | None = None) -> None:
+        self.pacer.reanchor(time.monotonic() if now is None else now, self.published_steps)
+
+    def _fail(self, reason: str) -> None:
+        self._failure = reason
+        self.phase = "failed"
+        self._log.error(f"train passage failed: {reason}")
+        self.publish_diagnostics()
+        self._on_end(1)
+
+    def publish_diagnostics(self) -> None:
+        now, feed, f = time.monotonic(), self.feed, self._factors
+        ahead_s = max(0, feed.computed_steps - self.published_steps) * self.dt_s
+        extra = (("passage_state", self.phase), ("ahead_s", f"{ahead_s:.6g}"),
+                 ("computed_s", f"{feed.computed_steps * self.dt_s:.6g}"),
+                 ("passage_end_s", f"{self.end_steps * self.dt_s:.6g}"),
+                 ("groups_done", str(feed.groups_done)), ("n_groups", str(len(feed.plan.groups))),
+                 ("compute_factor", f"{feed.compute_factor(now):.6g}"), ("stalls", str(self.stalls)))
+        state = {"done": "done", "failed": "failed"}.get(self.phase, "paused" if self.paused else "running")
+        self.out.publish_diagnostics(NodeStatus(
+            state=state, sim_time_s=self.sim_time_s, dt_s=self.dt_s,
+            real_time_factor_target=float(self._p("real_time_factor")),
+            real_time_factor_achieved=f.window_factor(), real_time_factor_run=f.run_factor(now, self.sim_time_s),
+            lag_s=self.lag_s,
+            pending_rebuild=False, failure=self._failure, extra=extra))
+
+    def close(self) -> None:
+        self.feed.stop()
+
+    # --- services and parameters ----------------------------------------------------------------------
+
+    def srv_pause(self, request, response):
+        if self.paused or self.phase in ("done", "failed"):
+            response.success, response.message = False, f"not running (state {self.phase})"
+            return response
+        self.paused = True
+        self.publish_diagnostics()
+        response.success, response.message = True, f"paused at t = {self.sim_time_s:.6f} s"
+        return response
+
+    def srv_resume(self, request, response):
+        if not self.paused:
+            response.success, response.message = False, f"not paused (state {self.phase})"
+            return response
+        self.paused = False
+        self.reanchor()
+        self._factors.restart()
+        response.success, response.message = True, f"resumed at t = {self.sim_time_s:.6f} s"
+        return response
+
+    @staticmethod
+    def srv_unavailable(request, response):
+        response.success, response.message = False, UNAVAILABLE
+        return response
+
+    @staticmethod
+    def refusal(change) -> str | None:
+        """A checked parameter change the passage cannot take: its physics is computing ahead."""
+        if change.physical is not None:
+            return ("a train passage's scenario is fixed once its groups are computing: physical parameters "
+                    "are read at start-up only; restart the node")
+        return None
+

@@ -1,0 +1,169 @@
+"""railsim-node playing a train passage (issue 13 item 8) over real DDS: the node's recording holds
+every message of `railsim simulate --mcap` of the same passage (topic, log time, bytes; read with
+an independent reader, rosbags), a subscriber in another process (this test's) receives those
+bytes, the play follows real_time_factor 1 once it starts, /diagnostics says how far ahead the
+computation is; bad input is one line.
+
+The passage is short and coarse (one wagon, dt 1e-4, round wheels, the default site at 1 kHz): what
+is asserted holds for any physics of the groups (identity of bytes, pacing, reporting)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from ros_harness import REPO, STARTUP_TIMEOUT_S
+
+from railsim_node.recording.qos import parse_offered_qos
+
+NS = 1_000_000_000
+TRAIN_SETS = ["train.layout=train", "train.wagons=1", "wheel.flats=[]"]
+# The node's physical parameters, given explicitly so that the offline run's scenario is the same.
+PHYSICAL = {"dt_s": 1e-4, "speed_kmh": 90.0, "duration_s": 0.02, "output_rate_hz": 2000.0, "field_rate_hz": 500.0}
+OFFLINE_SETS = [*TRAIN_SETS, "solver.dt_s=1e-4", "vehicle.speed_kmh=90.0", "solver.duration_s=0.02",
+                "output.rate_hz=2000.0", "output.field_rate_hz=500.0"]
+INSTRUMENT_RATE_HZ = 1000.0  # a few thousand messages a second: the subscriber keeps up on a loaded machine
+PASSAGE_TIMEOUT_S = 600.0  # computing the wagon's group under the load of other jobs, then playing it
+RAILSIM = Path(sys.executable).with_name("railsim")
+
+
+def _diag(msg) -> dict:
+    return {kv.key: kv.value for kv in msg.status[0].values}
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    """The default site's instruments at INSTRUMENT_RATE_HZ."""
+    data = yaml.safe_load((REPO / "msgs_config" / "instruments.yaml").read_text())
+    data["defaults"]["rate_hz"] = INSTRUMENT_RATE_HZ
+    path = tmp_path_factory.mktemp("site") / "site.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return path
+
+
+@pytest.fixture(scope="module")
+def offline(site, tmp_path_factory) -> Path:
+    """`railsim simulate --mcap` of the passage."""
+    path = tmp_path_factory.mktemp("offline") / "passage.mcap"
+    args = [str(RAILSIM), "simulate", *[a for s in OFFLINE_SETS for a in ("--set", s)], "--instruments", str(site),
+            "--workers", "1", "--mcap", str(path)]
+    p = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=PASSAGE_TIMEOUT_S)
+    assert p.returncode == 0, p.stdout + p.stderr
+    return path
+
+
+def _node_params(site: Path, **extra) -> dict:
+    return {"scenario_set": "'" + "; ".join(TRAIN_SETS) + "'", "instruments_file": str(site), **PHYSICAL, **extra}
+
+
+def _subscribe_raw(probe, topic_types: dict, qos: dict) -> tuple[dict[str, list], set]:
+    """topic -> [(raw bytes, receive time)], and the set of topics whose publisher has matched."""
+    from rclpy.event_handler import SubscriptionEventCallbacks
+    from railsim_node.recording.schemas import message_class
+    got: dict[str, list] = {}
+    matched: set[str] = set()
+    for topic, ty in topic_types.items():
+        lst = got.setdefault(topic, [])
+        events = SubscriptionEventCallbacks(
+            matched=lambda status, topic=topic: matched.add(topic) if status.current_count > 0 else None)
+        probe.node.create_subscription(message_class(ty), topic,
+                                       lambda b, lst=lst: lst.append((bytes(b), time.perf_counter())),
+                                       qos[topic], raw=True, event_callbacks=events)
+    return got, matched
+
+
+def _messages(path: Path) -> list[tuple[str, int, bytes]]:
+    """(topic, log time, raw bytes) of every message, read by rosbags (not railsim's reader)."""
+    from rosbags.highlevel import AnyReader
+    with AnyReader([path]) as reader:
+        return [(c.topic, t, bytes(raw)) for c, t, raw in reader.messages()]
+
+
+def _by_topic(messages) -> dict[str, list[tuple[int, bytes]]]:
+    out: dict[str, list] = {}
+    for topic, t, data in messages:
+        out.setdefault(topic, []).append((t, data))
+    return out
+
+
+def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, node_processes, site, offline,
+                                                                           tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+    from railsim_node.recording import Recording
+    off = _messages(offline)
+    info = Recording(offline).topics
+    topic_types = {t: i.type_name for t, i in info.items()}
+    got, matched = _subscribe_raw(probe, topic_types, {t: parse_offered_qos(i.qos_yaml)[0] for t, i in info.items()})
+    diagnostics = []
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.append(_diag(m)), 100)
+
+    record = tmp_path / "node.mcap"
+    node = node_processes(_node_params(site, record_path=str(record), real_time_factor=1.0, start_paused=True))
+    # paused (computing ahead) until every subscription has matched the node's publisher
+    assert probe.spin_until(lambda: matched >= set(topic_types), STARTUP_TIMEOUT_S), (matched, node.log())
+    reliable = [t for t in topic_types if t != "/clock"]  # /clock: best effort, depth 1 (ROS convention)
+    assert probe.trigger("resume").success
+    # spinning meanwhile: the subscriptions keep the last 1000 messages each, as the node's publishers
+    assert probe.spin_until(lambda: node.proc.poll() is not None, PASSAGE_TIMEOUT_S), node.log()
+    assert node.wait(0) == 0, node.log()
+    total = sum(1 for m in off if m[0] in reliable)
+    probe.spin_until(lambda: sum(len(got[t]) for t in reliable) >= total, 30)
+
+    # the node's recording: every message of the offline file, same topic, log time and bytes, in
+    # the same order; only /diagnostics (the node's own wall-clock figures) is added
+    live = _messages(record)
+    assert [m for m in live if m[0] != "/diagnostics"] == off
+    assert {m[0] for m in live} == {m[0] for m in off} | {"/diagnostics"}
+    # the subscriber in this process received those bytes, each once, in order
+    in_file = _by_topic(off)
+    for topic in reliable:
+        assert [data for data, _ in got[topic]] == [data for _, data in in_file[topic]], topic
+    assert {data for data, _ in got["/clock"]} <= {data for _, data in in_file["/clock"]}
+
+    # paced at real_time_factor 1: never ahead of the wall clock (the pacer's target), so the
+    # samples' sim-time span took at least that much wall time to arrive
+    load = [t for t in topic_types if t.endswith("/load")][0]
+    first, last = got[load][0][1], got[load][-1][1]
+    sim_span_s = (in_file[load][-1][0] - in_file[load][0][0]) / NS
+    assert last - first >= 0.8 * sim_span_s - 0.2, (last - first, sim_span_s)  # 0.2 s: one tick's batch each end
+
+    # /diagnostics: computed ahead before playing, then played without a stall to the end
+    states = [d["passage_state"] for d in diagnostics]
+    assert "computing" in states and states[-1] == "done", states
+    final = diagnostics[-1]
+    end_s = float(final["passage_end_s"])
+    assert float(final["computed_s"]) == pytest.approx(end_s) and float(final["ahead_s"]) == 0.0
+    assert float(final["sim_time_s"]) == pytest.approx(end_s)
+    assert final["groups_done"] == final["n_groups"] == "1"
+    assert final["stalls"] == "0", final
+    playing = [d for d in diagnostics if d["passage_state"] == "playing"]
+    assert playing and max(float(d["ahead_s"]) for d in playing) > 0
+    assert all(float(d["ahead_s"]) == pytest.approx(float(d["computed_s"]) - float(d["sim_time_s"]), abs=1e-9)
+               for d in diagnostics)
+
+
+@pytest.mark.parametrize("value, words", [("0", ["workers", "[1, 64]"]), ("65", ["workers", "[1, 64]"]),
+                                          ("1.5", ["workers", "[1, 64]"])])
+def test_workers_out_of_range_is_one_line(node_processes, site, value, words):
+    node = node_processes(_node_params(site, workers=float(value) if "." in value else int(value)))
+    assert node.wait(STARTUP_TIMEOUT_S) == 2, node.log()
+    lines = [ln for ln in node.log().splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("railsim-node: error: parameter workers"), lines
+    assert all(w in lines[0] for w in words), lines
+
+
+def test_reset_and_step_are_refused_and_the_default_site_is_said(probe, node_processes):
+    # dt 1e-5: the default site's 50 kHz needs a probe rate it divides
+    node = node_processes({"scenario_set": "'" + "; ".join(TRAIN_SETS) + "'", **dict(PHYSICAL, dt_s=1e-5),
+                           "start_paused": True})
+    assert probe.wait_for_publishers(["/railsim/instruments/detector"]), node.log()
+    for name in ("reset", "step"):
+        answer = probe.trigger(name)
+        assert not answer.success and "train passage" in answer.message
+    assert probe.trigger("pause").success is False  # start_paused: already paused
+    assert "the default site, msgs_config/instruments.yaml" in node.log()
