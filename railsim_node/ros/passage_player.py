@@ -35,7 +35,7 @@ from ..instruments import load_instruments
 from ..instruments.instrument_set import probes_for
 from ..passage import Passage, plan_passage
 from ..sim import ParameterError, SimulationError
-from .diagnostics import NodeStatus
+from .diagnostics import ChunkStats, NodeStatus
 from .node_outputs import NodeOutputs, SinkSettings
 from .pacer import FactorMeter, Pacer
 from .params import WORKERS_RANGE
@@ -59,6 +59,18 @@ def checked_workers(value) -> int:
             or not lo <= value <= hi:
         raise ParameterError(f"parameter workers: {value!r} must be a whole number in [{lo:g}, {hi:g}]")
     return int(value)
+
+
+def lead_suffices(ahead_s: float, total_s: float, compute_factor: float, groups_done: int,
+                  real_time_factor: float) -> bool:
+    """The start rule (module docstring): can a passage of total_s, computed up to ahead_s at
+    compute_factor sim s per wall s, play from its start at real_time_factor without stalling?"""
+    if real_time_factor <= 0:
+        return True
+    if groups_done == 0:
+        return False
+    needed_s = total_s * (1.0 - compute_factor / real_time_factor) if compute_factor < real_time_factor else 0.0
+    return ahead_s >= needed_s + ahead_s / groups_done
 
 
 class PassageFeed:
@@ -200,6 +212,7 @@ class PassagePlayer:
         self.paused = bool(p("start_paused"))
         self.stalls = 0
         self.lag_s = 0.0
+        self._chunk = ChunkStats()  # the last tick's publishing
         self._failure: str | None = None
         self.out.publish_wire(self.messages.latched())
         self.feed.start(time.monotonic())
@@ -240,16 +253,9 @@ class PassagePlayer:
         self.publish_diagnostics()
 
     def _lead_suffices(self, now: float, rtf: float) -> bool:
-        """The start rule (module docstring)."""
         feed = self.feed
-        if rtf <= 0 or feed.complete:
-            return True
-        if feed.groups_done == 0:
-            return False
-        total_s, ahead_s = self.end_steps * self.dt_s, feed.computed_steps * self.dt_s
-        rate = feed.compute_factor(now)
-        needed_s = total_s * (1.0 - rate / rtf) if rate < rtf else 0.0
-        return ahead_s >= needed_s + ahead_s / feed.groups_done
+        return feed.complete or lead_suffices(feed.computed_steps * self.dt_s, self.end_steps * self.dt_s,
+                                              feed.compute_factor(now), feed.groups_done, rtf)
 
     def _play(self, now: float, rtf: float) -> None:
         """Publish what the pacer lets out of what is final."""
@@ -259,7 +265,9 @@ class PassagePlayer:
             started = time.perf_counter()
             self.published_steps += steps
             self.out.publish_wire(self.feed.take(int(round(self.sim_time_s * 1e9))))
-            self.pacer.chunk_ran(steps, time.perf_counter() - started)
+            wall_s = time.perf_counter() - started
+            self.pacer.chunk_ran(steps, wall_s)
+            self._chunk = ChunkStats(steps=steps, wall_s=wall_s)  # no core time: the workers step
             self._factors.chunk_done(time.monotonic(), self.sim_time_s)
         short = rtf > 0 and steps < want.steps and not self.feed.complete
         # the sim time the real-time target is ahead of what went out (the pacer's cap, and the
@@ -297,7 +305,7 @@ class PassagePlayer:
             real_time_factor_target=float(self._p("real_time_factor")),
             real_time_factor_achieved=f.window_factor(), real_time_factor_run=f.run_factor(now, self.sim_time_s),
             lag_s=self.lag_s,
-            pending_rebuild=False, failure=self._failure, extra=extra))
+            pending_rebuild=False, chunk=self._chunk, failure=self._failure, extra=extra))
 
     def close(self) -> None:
         self.feed.stop()

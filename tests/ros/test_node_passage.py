@@ -167,3 +167,32 @@ def test_reset_and_step_are_refused_and_the_default_site_is_said(probe, node_pro
         assert not answer.success and "train passage" in answer.message
     assert probe.trigger("pause").success is False  # start_paused: already paused
     assert "the default site, msgs_config/instruments.yaml" in node.log()
+
+
+@pytest.mark.parametrize("compute_factor, rtf, groups", [(0.1, 1.0, 3), (0.5, 1.0, 10), (0.9, 1.0, 60),
+                                                         (2.0, 1.0, 5), (0.3, 0.25, 8), (0.05, 2.0, 20)])
+def test_the_start_rule_lets_a_steady_computation_play_without_stalling(compute_factor, rtf, groups):
+    """Groups of equal stretches final one by one at a steady compute rate: started where the
+    rule first says so, the play at rtf never needs a sample that is not final yet."""
+    from railsim_node.ros.passage_player import lead_suffices
+    stretch_s = 0.4
+    total_s = groups * stretch_s
+    arrivals = [(k + 1) * stretch_s / compute_factor for k in range(groups)]  # wall time group k is final
+    # the player starts at the latest when everything is computed
+    start = next(w for k, w in enumerate(arrivals, 1)
+                 if k == groups or lead_suffices(k * stretch_s, total_s, k * stretch_s / w, k, rtf))
+    for k in range(1, groups):  # just before group k + 1 is final, k stretches are
+        t = arrivals[k]
+        if t > start:
+            assert min(total_s, rtf * (t - start)) <= k * stretch_s + 1e-9, (k, t, start)
+    if compute_factor >= rtf:
+        assert start == arrivals[0]  # faster than the play: one group ahead is enough
+
+
+def test_the_start_rule_waits_for_a_group_and_plays_at_once_at_factor_0():
+    from railsim_node.ros.passage_player import lead_suffices
+    assert not lead_suffices(0.0, 10.0, 0.0, 0, 1.0)
+    assert lead_suffices(0.0, 10.0, 0.0, 0, 0.0)
+    assert lead_suffices(1.0, 10.0, 1.5, 1, 1.0)  # computing faster than playing: one group suffices
+    assert not lead_suffices(8.0, 10.0, 0.5, 2, 1.0)  # needs 5 s plus one mean stretch (4 s)
+    assert lead_suffices(9.0, 10.0, 0.5, 3, 1.0)  # 5 s plus 3 s
