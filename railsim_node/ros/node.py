@@ -95,7 +95,7 @@ class RailsimNode(Node):
 
     def _start_passage(self, scenario) -> None:
         """A train: the node plays its passage (passage_player.py) instead of stepping one window."""
-        self.player = PassagePlayer(self, scenario, self.topic_map, self._passage_ended)
+        self.player = PassagePlayer.for_node(self, scenario, self.topic_map, self._passage_ended)
         self.out = self.player.out
         for name, cb in (("pause", self.player.srv_pause), ("resume", self.player.srv_resume),
                          ("reset", self.player.srv_unavailable), ("step", self.player.srv_unavailable)):
@@ -182,7 +182,7 @@ class RailsimNode(Node):
             return
         try:
             if self.player is not None:
-                self.player.tick()
+                self.player.tick(time.monotonic())
             else:
                 self._tick_running()
         except RCLError:

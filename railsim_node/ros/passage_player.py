@@ -81,6 +81,7 @@ class PassageFeed:
         self._passage = Passage(plan, config)
         self._messages = messages
         self.workers = min(workers, len(plan.groups))
+        self.n_groups, self.end_steps = len(plan.groups), plan.end_step
         self.dt_s = plan.scenario.solver.dt_s
         self._lock = threading.Lock()
         self._pending: deque[Wire] = deque()  # final and not yet taken, in publishing order
@@ -182,44 +183,56 @@ class _Run:
 
 
 class PassagePlayer:
-    """The node's passage: the feed, the outputs, the pacing; `tick` on the node's timer."""
+    """The node's passage: the feed, the outputs, the pacing; `tick` on the node's timer.
 
-    def __init__(self, node, scenario, topic_map: TopicMap, on_end: Callable[[int], None]):
-        p = lambda name: node.get_parameter(name).value  # noqa: E731
-        self._p, self._log, self._on_end = p, node.get_logger(), on_end
-        workers = checked_workers(p("workers"))
-        config = load_instruments(p("instruments_file") or None)
-        check_site(scenario, config)
-        if not p("instruments_file"):
-            self._log.info("train passage: no instruments_file given: the default site, msgs_config/instruments.yaml")
-        truth = truth_csv(truth_rows(scenario, config))
-        self.messages = PassageMessages(scenario, config, truth, topic_map)
-        plan = plan_passage(scenario, probes_for(config, scenario), config.probe_every)
-        self.feed = PassageFeed(plan, config, self.messages, workers)
-        self.dt_s = scenario.solver.dt_s
-        self.end_steps = plan.end_step
-        settings = SinkSettings.from_parameters(p)
-        if settings.rerun and settings.rerun != "off":
-            self._log.info("rerun: a train passage runs its wagons in separate windows and has no one 3D scene; "
-                           "the view is off")
-        self.out = NodeOutputs(replace(settings, rerun="off"), _NodeTopics(self.messages, topic_map),
-                               node.create_publisher, warn=self._log.warning)
-        self.out.open_sinks(_Run(scenario), attachments={TRUTH_ATTACHMENT: (truth.encode(), "text/csv")})
+    Built for a node by `for_node`; the parts are given here so that the pacing is tested with
+    made-up times, a feed and outputs of the test's own (tests/ros/test_node_passage.py)."""
+
+    def __init__(self, feed, out, param: Callable[[str], object], log, on_end: Callable[[int], None]):
+        """feed: a PassageFeed (computed_steps, take, ...); out: NodeOutputs (publish_wire,
+        publish_diagnostics); param(name): a node parameter's value; on_end(exit code)."""
+        self.feed, self.out, self._p, self._log, self._on_end = feed, out, param, log, on_end
+        self.dt_s, self.end_steps = feed.dt_s, feed.end_steps
         self.pacer = Pacer(self.dt_s, INITIAL_COST_PER_STEP_S)
         self._factors = FactorMeter()
         self.published_steps = 0
         self.phase = "computing"  # computing (not enough ahead yet) | playing | stalled | done | failed
-        self.paused = bool(p("start_paused"))
+        self.paused = bool(param("start_paused"))
         self.stalls = 0
         self.lag_s = 0.0
         self._chunk = ChunkStats()  # the last tick's publishing
         self._failure: str | None = None
-        self.out.publish_wire(self.messages.latched())
-        self.feed.start(time.monotonic())
-        self._log.info(f"train passage {scenario.name}: {plan.n_wheels} wheels in {len(plan.groups)} groups, "
-                       f"{self.end_steps * self.dt_s:.3f} s, computed on {self.feed.workers} worker process(es)"
-                       + (f", recording to {self.out.recorder.paths[0]}" if self.out.recorder else ""))
-        self.publish_diagnostics()
+
+    @classmethod
+    def for_node(cls, node, scenario, topic_map: TopicMap, on_end: Callable[[int], None]) -> "PassagePlayer":
+        """The passage of `scenario` with the node's parameters: checked (one ParameterError
+        line), its outputs opened, the latched messages out and the feed computing."""
+        p = lambda name: node.get_parameter(name).value  # noqa: E731
+        log = node.get_logger()
+        workers = checked_workers(p("workers"))
+        config = load_instruments(p("instruments_file") or None)
+        check_site(scenario, config)
+        if not p("instruments_file"):
+            log.info("train passage: no instruments_file given: the default site, msgs_config/instruments.yaml")
+        truth = truth_csv(truth_rows(scenario, config))
+        messages = PassageMessages(scenario, config, truth, topic_map)
+        plan = plan_passage(scenario, probes_for(config, scenario), config.probe_every)
+        feed = PassageFeed(plan, config, messages, workers)
+        settings = SinkSettings.from_parameters(p)
+        if settings.rerun and settings.rerun != "off":
+            log.info("rerun: a train passage runs its wagons in separate windows and has no one 3D scene; "
+                     "the view is off")
+        out = NodeOutputs(replace(settings, rerun="off"), _NodeTopics(messages, topic_map), node.create_publisher,
+                          warn=log.warning)
+        out.open_sinks(_Run(scenario), attachments={TRUTH_ATTACHMENT: (truth.encode(), "text/csv")})
+        player = cls(feed, out, p, log, on_end)
+        out.publish_wire(messages.latched())
+        feed.start(time.monotonic())
+        log.info(f"train passage {scenario.name}: {plan.n_wheels} wheels in {feed.n_groups} groups, "
+                 f"{feed.end_steps * feed.dt_s:.3f} s, computed on {feed.workers} worker process(es)"
+                 + (f", recording to {out.recorder.paths[0]}" if out.recorder else ""))
+        player.publish_diagnostics(time.monotonic())
+        return player
 
     # --- playing ------------------------------------------------------------------------------------
 
@@ -227,17 +240,17 @@ class PassagePlayer:
     def sim_time_s(self) -> float:
         return self.published_steps * self.dt_s
 
-    def tick(self) -> None:
+    def tick(self, now: float) -> None:
+        """One timer tick at `now` (s of a monotonic clock)."""
         if self.paused or self.phase in ("done", "failed"):
             return
-        now = time.monotonic()
         if self.feed.failure is not None:
-            self._fail(self.feed.failure)
+            self._fail(self.feed.failure, now)
             return
         rtf = float(self._p("real_time_factor"))
         if self.phase == "computing":
             if not self._lead_suffices(now, rtf):
-                self.publish_diagnostics()
+                self.publish_diagnostics(now)
                 return
             self.phase = "playing"
             self.reanchor(now)
@@ -246,11 +259,11 @@ class PassagePlayer:
         if self.feed.drained and self.published_steps >= self.feed.computed_steps:
             self.out.publish_wire(self.feed.take(None))  # anything stamped at the very end
             self.phase = "done"
-            self.publish_diagnostics()
+            self.publish_diagnostics(now)
             self._log.info(f"done: the passage's {self.sim_time_s:.4f} s published ({self.stalls} stall(s))")
             self._on_end(0)
             return
-        self.publish_diagnostics()
+        self.publish_diagnostics(now)
 
     def _lead_suffices(self, now: float, rtf: float) -> bool:
         feed = self.feed
@@ -261,6 +274,7 @@ class PassagePlayer:
         """Publish what the pacer lets out of what is final."""
         want = self.pacer.plan(now, self.published_steps, rtf, float(self._p("chunk_period_s")))
         steps = min(want.steps, self.feed.computed_steps - self.published_steps)
+        wall_s = 0.0
         if steps > 0:
             started = time.perf_counter()
             self.published_steps += steps
@@ -268,7 +282,7 @@ class PassagePlayer:
             wall_s = time.perf_counter() - started
             self.pacer.chunk_ran(steps, wall_s)
             self._chunk = ChunkStats(steps=steps, wall_s=wall_s)  # no core time: the workers step
-            self._factors.chunk_done(time.monotonic(), self.sim_time_s)
+            self._factors.chunk_done(now + wall_s, self.sim_time_s)
         short = rtf > 0 and steps < want.steps and not self.feed.complete
         # the sim time the real-time target is ahead of what went out (the pacer's cap, and the
         # computation when it is behind)
@@ -276,7 +290,7 @@ class PassagePlayer:
         if short:  # the computation is behind: go on at rtf from what is final, no catch-up burst
             self.stalls += self.phase != "stalled"
             self.reanchor(now)
-        elif self.pacer.end_tick(want, time.monotonic(), self.published_steps):
+        elif self.pacer.end_tick(want, now + wall_s, self.published_steps):
             self._log.warning(f"cannot keep up with real_time_factor {rtf:g} publishing the passage; "
                               f"running at the best rate, see /diagnostics")
         self.phase = "stalled" if short else "playing"
@@ -284,20 +298,20 @@ class PassagePlayer:
     def reanchor(self, now: float | None = None) -> None:
         self.pacer.reanchor(time.monotonic() if now is None else now, self.published_steps)
 
-    def _fail(self, reason: str) -> None:
+    def _fail(self, reason: str, now: float) -> None:
         self._failure = reason
         self.phase = "failed"
         self._log.error(f"train passage failed: {reason}")
-        self.publish_diagnostics()
+        self.publish_diagnostics(now)
         self._on_end(1)
 
-    def publish_diagnostics(self) -> None:
-        now, feed, f = time.monotonic(), self.feed, self._factors
+    def publish_diagnostics(self, now: float) -> None:
+        feed, f = self.feed, self._factors
         ahead_s = max(0, feed.computed_steps - self.published_steps) * self.dt_s
         extra = (("passage_state", self.phase), ("ahead_s", f"{ahead_s:.6g}"),
                  ("computed_s", f"{feed.computed_steps * self.dt_s:.6g}"),
                  ("passage_end_s", f"{self.end_steps * self.dt_s:.6g}"),
-                 ("groups_done", str(feed.groups_done)), ("n_groups", str(len(feed.plan.groups))),
+                 ("groups_done", str(feed.groups_done)), ("n_groups", str(feed.n_groups)),
                  ("compute_factor", f"{feed.compute_factor(now):.6g}"), ("stalls", str(self.stalls)))
         state = {"done": "done", "failed": "failed"}.get(self.phase, "paused" if self.paused else "running")
         self.out.publish_diagnostics(NodeStatus(
@@ -317,7 +331,7 @@ class PassagePlayer:
             response.success, response.message = False, f"not running (state {self.phase})"
             return response
         self.paused = True
-        self.publish_diagnostics()
+        self.publish_diagnostics(time.monotonic())
         response.success, response.message = True, f"paused at t = {self.sim_time_s:.6f} s"
         return response
 

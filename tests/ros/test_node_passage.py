@@ -196,3 +196,92 @@ def test_the_start_rule_waits_for_a_group_and_plays_at_once_at_factor_0():
     assert lead_suffices(1.0, 10.0, 1.5, 1, 1.0)  # computing faster than playing: one group suffices
     assert not lead_suffices(8.0, 10.0, 0.5, 2, 1.0)  # needs 5 s plus one mean stretch (4 s)
     assert lead_suffices(9.0, 10.0, 0.5, 3, 1.0)  # 5 s plus 3 s
+
+
+class _Feed:
+    """A passage of `end_steps` steps, one message a step, final up to `computed_steps`. Steps of
+    2^-10 s and ticks of 0.125 s: 128 steps a tick at rtf 1, exactly (the pacer floors)."""
+
+    dt_s, n_groups, groups_done, failure = 2.0 ** -10, 4, 1, None
+
+    def __init__(self, end_steps: int, computed_steps: int):
+        self.end_steps, self.computed_steps = end_steps, computed_steps
+        self.taken = 0  # steps whose message went out
+
+    def stamp(self, k: int) -> int:
+        return int(round(k * self.dt_s * 1e9))
+
+    @property
+    def complete(self) -> bool:
+        return self.computed_steps == self.end_steps
+
+    @property
+    def drained(self) -> bool:
+        return self.complete and self.taken == self.end_steps
+
+    def compute_factor(self, now: float) -> float:
+        return 10.0  # far faster than the play: the start rule lets it start at once
+
+    def take(self, up_to_ns):
+        out = []
+        while self.taken < self.computed_steps and (up_to_ns is None or self.stamp(self.taken + 1) <= up_to_ns):
+            self.taken += 1
+            out.append(("/x", b"%d" % self.taken, self.stamp(self.taken)))
+        return out
+
+
+class _Out:
+    def __init__(self):
+        self.sent, self.statuses = [], []
+
+    def publish_wire(self, entries):
+        self.sent += [stamp for _, _, stamp in entries]
+
+    def publish_diagnostics(self, status):
+        self.statuses.append(dict(status.extra) | {"level_lag_s": status.lag_s})
+
+
+class _Log:
+    def info(self, text):
+        pass
+
+    warning = error = info
+
+
+def _player(feed, rtf: float):
+    from railsim_node.ros.passage_player import PassagePlayer
+    params = {"real_time_factor": rtf, "chunk_period_s": 0.1, "start_paused": False}
+    ended = []
+    player = PassagePlayer(feed, _Out(), params.__getitem__, _Log(), ended.append)
+    return player, ended
+
+
+def test_a_stall_publishes_what_is_final_says_so_and_resumes_without_a_burst():
+    feed = _Feed(end_steps=1024, computed_steps=300)
+    player, ended = _player(feed, rtf=1.0)
+    for k in range(4):  # t = 0 .. 0.375 s: 128 steps a tick at rtf 1, but only 300 are final
+        player.tick(k * 0.125)
+    assert player.published_steps == 300 and player.phase == "stalled" and player.stalls == 1
+    last = player.out.statuses[-1]
+    assert last["passage_state"] == "stalled" and last["level_lag_s"] == pytest.approx(84 * feed.dt_s)  # WARN
+    feed.computed_steps = 700  # the next groups are in
+    player.tick(0.5)
+    assert player.published_steps == 428  # one tick's worth at rtf 1 from the stall, no catch-up
+    assert player.phase == "playing" and float(player.out.statuses[-1]["ahead_s"]) == pytest.approx(272 * feed.dt_s)
+    feed.computed_steps = 1024
+    t = 0.625
+    while not ended:
+        player.tick(t)
+        t += 0.125
+    assert ended == [0] and player.phase == "done" and player.stalls == 1
+    assert player.out.sent == [feed.stamp(k) for k in range(1, 1025)]  # every message once, in order
+
+
+def test_factor_0_publishes_what_is_final_at_once_and_ends():
+    feed = _Feed(end_steps=1024, computed_steps=300)
+    player, ended = _player(feed, rtf=0.0)
+    player.tick(0.0)
+    assert player.published_steps == 300 and player.phase == "playing"  # not "stalled": no target to miss
+    feed.computed_steps = 1024
+    player.tick(0.125)
+    assert ended == [0] and player.out.sent == [feed.stamp(k) for k in range(1, 1025)]
