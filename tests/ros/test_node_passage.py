@@ -285,3 +285,39 @@ def test_factor_0_publishes_what_is_final_at_once_and_ends():
     feed.computed_steps = 1024
     player.tick(0.125)
     assert ended == [0] and player.out.sent == [feed.stamp(k) for k in range(1, 1025)]
+
+
+def _children(pid: int) -> set[int]:
+    out = set()
+    for task in Path(f"/proc/{pid}/task").glob("*"):
+        try:
+            out |= {int(c) for c in (task / "children").read_text().split()}
+        except OSError:
+            pass
+    return out
+
+
+def test_sigint_mid_passage_stops_closes_the_recording_and_leaves_no_worker(probe, node_processes, site, tmp_path):
+    """Stopped while its one worker computes the second of three groups: the node ends at once,
+    its recording complete, and the worker with it (not only one that is still starting up)."""
+    import signal
+    from diagnostic_msgs.msg import DiagnosticArray
+    from railsim_node.recording import Recording
+    done = []
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                   lambda m: done.append(int(_diag(m).get("groups_done", 0))), 100)
+    record = tmp_path / "cut.mcap"
+    train = "'" + "; ".join(["train.layout=train", "train.wagons=3", "wheel.flats=[]"]) + "'"
+    node = node_processes(_node_params(site, record_path=str(record), real_time_factor=1.0, workers=1,
+                                       scenario_set=train))
+    assert probe.spin_until(lambda: done and done[-1] >= 1, PASSAGE_TIMEOUT_S), node.log()
+    workers = _children(node.proc.pid)
+    assert workers, node.log()
+    node.signal(signal.SIGINT)
+    started = time.monotonic()
+    assert node.wait(STARTUP_TIMEOUT_S) == 0, node.log()
+    assert time.monotonic() - started < 3.0, node.log()  # the group still computing does not hold it up
+    assert Recording(record).complete  # closed with its summary
+    # the worker dies with the node (its parent's death signal): none left computing
+    assert probe.spin_until(lambda: not any(Path(f"/proc/{p}").exists() for p in workers), 10), \
+        [p for p in workers if Path(f"/proc/{p}").exists()]
