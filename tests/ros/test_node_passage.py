@@ -4,8 +4,8 @@ an independent reader, rosbags), a subscriber in another process (this test's) r
 bytes, the play follows real_time_factor 1 once it starts, /diagnostics says how far ahead the
 computation is; bad input is one line.
 
-The passage is short and coarse (one wagon, dt 1e-4, round wheels, the default site at 1 kHz): what
-is asserted holds for any physics of the groups (identity of bytes, pacing, reporting)."""
+The passages are short and coarse (1 and 2 wagons, dt 1e-4, round wheels, the default site at
+1 kHz): what is asserted holds for any physics of the groups (identity of bytes, pacing, reporting)."""
 
 from __future__ import annotations
 
@@ -22,10 +22,11 @@ from ros_harness import REPO, STARTUP_TIMEOUT_S
 from railsim_node.recording.qos import parse_offered_qos
 
 NS = 1_000_000_000
-TRAIN_SETS = ["train.layout=train", "train.wagons=1", "wheel.flats=[]"]
+# (wagons, workers) played against the offline file: one group in one worker; two groups on two
+PASSAGES = [(1, 1), (2, 2)]
 # The node's physical parameters, given explicitly so that the offline run's scenario is the same.
 PHYSICAL = {"dt_s": 1e-4, "speed_kmh": 90.0, "duration_s": 0.02, "output_rate_hz": 2000.0, "field_rate_hz": 500.0}
-OFFLINE_SETS = [*TRAIN_SETS, "solver.dt_s=1e-4", "vehicle.speed_kmh=90.0", "solver.duration_s=0.02",
+OFFLINE_SETS = ["solver.dt_s=1e-4", "vehicle.speed_kmh=90.0", "solver.duration_s=0.02",
                 "output.rate_hz=2000.0", "output.field_rate_hz=500.0"]
 INSTRUMENT_RATE_HZ = 1000.0  # a few thousand messages a second: the subscriber keeps up on a loaded machine
 PASSAGE_TIMEOUT_S = 600.0  # computing the wagon's group under the load of other jobs, then playing it
@@ -46,19 +47,26 @@ def site(tmp_path_factory) -> Path:
     return path
 
 
-@pytest.fixture(scope="module")
-def offline(site, tmp_path_factory) -> Path:
-    """`railsim simulate --mcap` of the passage."""
+def _train_sets(wagons: int) -> list[str]:
+    return ["train.layout=train", f"train.wagons={wagons}", "wheel.flats=[]"]
+
+
+@pytest.fixture(scope="module", params=PASSAGES, ids=[f"{w}wagons-{n}workers" for w, n in PASSAGES])
+def offline(request, site, tmp_path_factory) -> tuple[Path, int, int]:
+    """`railsim simulate --mcap` of the passage (in its own process: --workers 1); wagons, workers."""
+    wagons, workers = request.param
     path = tmp_path_factory.mktemp("offline") / "passage.mcap"
-    args = [str(RAILSIM), "simulate", *[a for s in OFFLINE_SETS for a in ("--set", s)], "--instruments", str(site),
+    sets = [*_train_sets(wagons), *OFFLINE_SETS]
+    args = [str(RAILSIM), "simulate", *[a for s in sets for a in ("--set", s)], "--instruments", str(site),
             "--workers", "1", "--mcap", str(path)]
     p = subprocess.run(args, cwd=REPO, capture_output=True, text=True, timeout=PASSAGE_TIMEOUT_S)
     assert p.returncode == 0, p.stdout + p.stderr
-    return path
+    return path, wagons, workers
 
 
-def _node_params(site: Path, **extra) -> dict:
-    return {"scenario_set": "'" + "; ".join(TRAIN_SETS) + "'", "instruments_file": str(site), **PHYSICAL, **extra}
+def _node_params(site: Path, wagons: int = 1, **extra) -> dict:
+    return {"scenario_set": "'" + "; ".join(_train_sets(wagons)) + "'", "instruments_file": str(site), **PHYSICAL,
+            **extra}
 
 
 def _subscribe_raw(probe, topic_types: dict, qos: dict) -> tuple[dict[str, list], set]:
@@ -95,6 +103,7 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
                                                                            tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
     from railsim_node.recording import Recording
+    offline, wagons, workers = offline
     off = _messages(offline)
     info = Recording(offline).topics
     topic_types = {t: i.type_name for t, i in info.items()}
@@ -103,7 +112,8 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
     probe.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.append(_diag(m)), 100)
 
     record = tmp_path / "node.mcap"
-    node = node_processes(_node_params(site, record_path=str(record), real_time_factor=1.0, start_paused=True))
+    node = node_processes(_node_params(site, wagons, record_path=str(record), real_time_factor=1.0,
+                                       workers=workers, start_paused=True))
     # paused (computing ahead) until every subscription has matched the node's publisher
     assert probe.spin_until(lambda: matched >= set(topic_types), STARTUP_TIMEOUT_S), (matched, node.log())
     reliable = [t for t in topic_types if t != "/clock"]  # /clock: best effort, depth 1 (ROS convention)
@@ -139,7 +149,7 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
     end_s = float(final["passage_end_s"])
     assert float(final["computed_s"]) == pytest.approx(end_s) and float(final["ahead_s"]) == 0.0
     assert float(final["sim_time_s"]) == pytest.approx(end_s)
-    assert final["groups_done"] == final["n_groups"] == "1"
+    assert final["groups_done"] == final["n_groups"] == str(wagons)
     assert final["stalls"] == "0", final
     playing = [d for d in diagnostics if d["passage_state"] == "playing"]
     assert playing and max(float(d["ahead_s"]) for d in playing) > 0
@@ -159,7 +169,7 @@ def test_workers_out_of_range_is_one_line(node_processes, site, value, words):
 
 def test_reset_and_step_are_refused_and_the_default_site_is_said(probe, node_processes):
     # dt 1e-5: the default site's 50 kHz needs a probe rate it divides
-    node = node_processes({"scenario_set": "'" + "; ".join(TRAIN_SETS) + "'", **dict(PHYSICAL, dt_s=1e-5),
+    node = node_processes({"scenario_set": "'" + "; ".join(_train_sets(1)) + "'", **dict(PHYSICAL, dt_s=1e-5),
                            "start_paused": True})
     assert probe.wait_for_publishers(["/railsim/instruments/detector"]), node.log()
     for name in ("reset", "step"):
@@ -307,9 +317,7 @@ def test_sigint_mid_passage_stops_closes_the_recording_and_leaves_no_worker(prob
     probe.node.create_subscription(DiagnosticArray, "/diagnostics",
                                    lambda m: done.append(int(_diag(m).get("groups_done", 0))), 100)
     record = tmp_path / "cut.mcap"
-    train = "'" + "; ".join(["train.layout=train", "train.wagons=3", "wheel.flats=[]"]) + "'"
-    node = node_processes(_node_params(site, record_path=str(record), real_time_factor=1.0, workers=1,
-                                       scenario_set=train))
+    node = node_processes(_node_params(site, 3, record_path=str(record), real_time_factor=1.0, workers=1))
     assert probe.spin_until(lambda: done and done[-1] >= 1, PASSAGE_TIMEOUT_S), node.log()
     workers = _children(node.proc.pid)
     assert workers, node.log()
