@@ -4,10 +4,10 @@ wheel groups computed ahead on local processes, their messages published at real
 PassageFeed, a thread of the node's process, streams the passage (railsim_node.passage) with its
 groups run on `workers` spawned processes (passage_workers.py), never in the node's process: the
 core holds the GIL for a whole step() call and would stall the node's timer. The workers end with
-the feed (a node stopped mid-passage leaves none computing); one that dies fails the passage. It turns each
-group's newly final stretch into wire messages with the code of the offline recording
-(passage_messages.py), so the node publishes and records the bytes `railsim simulate --mcap`
-writes. PassagePlayer, on the node's timer, lets them out as the Pacer says (pacer.py, in steps
+the feed (a node stopped mid-passage leaves none computing); one that dies fails the passage. The
+feed turns each group's newly final stretch into wire messages with the code of the offline
+recording (passage_messages.py), so the node publishes and records the bytes `railsim simulate
+--mcap` writes. PassagePlayer, on the node's timer, lets them out as the Pacer says (pacer.py, in steps
 of the scenario's dt): every message once, in the stream's order.
 
 When to start at real_time_factor r > 0: once the passage computed ahead, A seconds of sim time,
