@@ -13,8 +13,9 @@ of the scenario's dt): every message once, in the stream's order.
 When to start at real_time_factor r > 0: once the passage computed ahead, A seconds of sim time,
 lets the rest play without stalling at the compute rate C measured so far (sim s per wall s since
 the node started computing): A >= T (1 - C / r) for a passage of T s (nothing more when C >= r),
-plus one group's mean stretch for the lumps in which groups arrive. r = 0 publishes what is final
-at once. If the computation still falls behind, the player publishes what is final, reports the
+plus one group's mean stretch for the lumps in which groups arrive, or once the lead reaches its
+bound (MAX_PENDING_BYTES of messages: the feed waits there for the play). r = 0 publishes what is
+final at once. If the computation still falls behind, the player publishes what is final, reports the
 state `stalled` (/diagnostics WARN) and goes on at r from there when more is final (no catch-up
 burst). /diagnostics adds ahead_s (computed and not yet published), computed_s, passage_end_s,
 groups_done, n_groups, compute_factor (C) and stalls to the node's values.
@@ -44,6 +45,8 @@ from .passage_workers import passage_pool
 from .topics import TopicMap
 
 INITIAL_COST_PER_STEP_S = 1e-5  # publishing cost per dt step until measured (the pacer's budget)
+# The lead's bound (memory): a 30 s passage's messages at 50 kHz would be gigabytes.
+MAX_PENDING_BYTES = 256 * 2**20
 FEED_JOIN_S = 1.0  # at shutdown, how long to wait for the feed thread (it stops between groups)
 UNAVAILABLE = "a train passage plays once: ~/reset and ~/step are not available (restart the node)"
 
@@ -76,15 +79,18 @@ def lead_suffices(ahead_s: float, total_s: float, compute_factor: float, groups_
 class PassageFeed:
     """The passage's messages, computed ahead in a thread; `take` hands them out in order."""
 
-    def __init__(self, plan, config, messages: PassageMessages, workers: int):
+    def __init__(self, plan, config, messages: PassageMessages, workers: int,
+                 max_pending_bytes: int = MAX_PENDING_BYTES):
         self.plan = plan
+        self.max_pending_bytes = max_pending_bytes
         self._passage = Passage(plan, config)
         self._messages = messages
         self.workers = min(workers, len(plan.groups))
         self.n_groups, self.end_steps = len(plan.groups), plan.end_step
         self.dt_s = plan.scenario.solver.dt_s
-        self._lock = threading.Lock()
+        self._lock = threading.Condition()
         self._pending: deque[Wire] = deque()  # final and not yet taken, in publishing order
+        self._pending_bytes = 0
         self.computed_steps = 0  # the passage is final up to this step
         self.groups_done = 0
         self.complete = False  # every group in and the passage's end on /clock queued
@@ -101,6 +107,8 @@ class PassageFeed:
         """Ask the thread to stop after the current group; wait for it briefly (its workers die
         with it, at the latest when this process ends)."""
         self._stop.set()
+        with self._lock:
+            self._lock.notify_all()
         if self._thread.is_alive():
             self._thread.join(FEED_JOIN_S)
 
@@ -116,7 +124,20 @@ class PassageFeed:
             q = self._pending
             while q and (up_to_ns is None or q[0][2] <= up_to_ns):
                 out.append(q.popleft())
+            self._pending_bytes -= sum(len(data) for _, data, _ in out)
+            self._lock.notify_all()
         return out
+
+    @property
+    def full(self) -> bool:
+        """The lead is at its bound: the feed waits for the play to take some."""
+        with self._lock:
+            return self._pending_bytes >= self.max_pending_bytes
+
+    def wait_for_room(self) -> None:
+        """Until the pending messages are under the bound (or the feed is stopped)."""
+        with self._lock:
+            self._lock.wait_for(lambda: self._pending_bytes < self.max_pending_bytes or self._stop.is_set())
 
     @property
     def drained(self) -> bool:
@@ -126,6 +147,7 @@ class PassageFeed:
     def _add(self, msgs: list[Wire], block=None) -> None:
         with self._lock:
             self._pending.extend(msgs)
+            self._pending_bytes += sum(len(data) for _, data, _ in msgs)
             if block is not None:
                 self.groups_done += 1
                 if len(block.probe_time_s):
@@ -138,6 +160,7 @@ class PassageFeed:
                 try:
                     for block, readings, _ in stream:
                         self._add(self._messages.group(self._passage.instrument_set, block, readings), block)
+                        self.wait_for_room()
                         if self._stop.is_set():
                             return
                 finally:
@@ -267,7 +290,7 @@ class PassagePlayer:
 
     def _lead_suffices(self, now: float, rtf: float) -> bool:
         feed = self.feed
-        return feed.complete or lead_suffices(feed.computed_steps * self.dt_s, self.end_steps * self.dt_s,
+        return feed.complete or feed.full or lead_suffices(feed.computed_steps * self.dt_s, self.end_steps * self.dt_s,
                                               feed.compute_factor(now), feed.groups_done, rtf)
 
     def _play(self, now: float, rtf: float) -> None:

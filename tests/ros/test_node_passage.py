@@ -212,7 +212,8 @@ class _Feed:
     """A passage of `end_steps` steps, one message a step, final up to `computed_steps`. Steps of
     2^-10 s and ticks of 0.125 s: 128 steps a tick at rtf 1, exactly (the pacer floors)."""
 
-    dt_s, n_groups, groups_done, failure = 2.0 ** -10, 4, 1, None
+    dt_s, n_groups, groups_done, failure, full = 2.0 ** -10, 4, 1, None, False
+    rate = 10.0  # far faster than the play: the start rule lets it start at once
 
     def __init__(self, end_steps: int, computed_steps: int):
         self.end_steps, self.computed_steps = end_steps, computed_steps
@@ -230,7 +231,7 @@ class _Feed:
         return self.complete and self.taken == self.end_steps
 
     def compute_factor(self, now: float) -> float:
-        return 10.0  # far faster than the play: the start rule lets it start at once
+        return self.rate
 
     def take(self, up_to_ns):
         out = []
@@ -295,6 +296,41 @@ def test_factor_0_publishes_what_is_final_at_once_and_ends():
     feed.computed_steps = 1024
     player.tick(0.125)
     assert ended == [0] and player.out.sent == [feed.stamp(k) for k in range(1, 1025)]
+
+
+def test_a_slow_computation_waits_for_its_lead_unless_the_buffer_is_full():
+    feed = _Feed(end_steps=1024, computed_steps=300)
+    feed.rate = 0.1  # the rule wants 90 % of the passage ahead
+    player, _ = _player(feed, rtf=1.0)
+    player.tick(0.0)
+    assert player.phase == "computing" and player.published_steps == 0
+    feed.full = True  # the feed waits for the play: waiting longer would never start
+    player.tick(0.125)
+    assert player.phase == "playing"
+
+
+def test_the_feed_holds_at_most_its_bound_of_messages(site):
+    import threading
+    from railsim_node.instruments import load_instruments
+    from railsim_node.instruments.instrument_set import probes_for
+    from railsim_node.passage import plan_passage
+    from railsim_node.ros.passage_messages import PassageMessages
+    from railsim_node.ros.passage_player import PassageFeed
+    from railsim_node.sim import load_scenario
+    scenario = load_scenario(None, [*_train_sets(1), *OFFLINE_SETS])
+    config = load_instruments(site)
+    plan = plan_passage(scenario, probes_for(config, scenario), config.probe_every)
+    feed = PassageFeed(plan, config, PassageMessages(scenario, config, "wheel\n0\n"), 1, max_pending_bytes=100)
+    feed._add([("/x", b"a" * 60, 1)])
+    assert not feed.full
+    feed.wait_for_room()  # returns: under the bound
+    feed._add([("/x", b"b" * 60, 2)])
+    assert feed.full
+    waiter = threading.Thread(target=feed.wait_for_room)
+    waiter.start()
+    assert [m[2] for m in feed.take(1)] == [1]
+    waiter.join(30)
+    assert not waiter.is_alive() and not feed.full
 
 
 def _children(pid: int) -> set[int]:
