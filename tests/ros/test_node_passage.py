@@ -107,7 +107,11 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
     off = _messages(offline)
     info = Recording(offline).topics
     topic_types = {t: i.type_name for t, i in info.items()}
-    got, matched = _subscribe_raw(probe, topic_types, {t: parse_offered_qos(i.qos_yaml)[0] for t, i in info.items()})
+    qos = {t: parse_offered_qos(i.qos_yaml)[0] for t, i in info.items()}
+    counts = {t: sum(1 for m in off if m[0] == t) for t in topic_types}
+    for t, q in qos.items():  # this subscriber holds the whole passage: taking one message per spin
+        q.depth = max(q.depth, counts[t])  # it may fall behind the node on a loaded machine
+    got, matched = _subscribe_raw(probe, topic_types, qos)
     diagnostics = []
     probe.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.append(_diag(m)), 100)
 
@@ -118,7 +122,7 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
     assert probe.spin_until(lambda: matched >= set(topic_types), STARTUP_TIMEOUT_S), (matched, node.log())
     reliable = [t for t in topic_types if t != "/clock"]  # /clock: best effort, depth 1 (ROS convention)
     assert probe.trigger("resume").success
-    # spinning meanwhile: the subscriptions keep the last 1000 messages each, as the node's publishers
+    # spinning meanwhile (the node's reliable publishers keep the last 1000 unacknowledged messages)
     assert probe.spin_until(lambda: node.proc.poll() is not None, PASSAGE_TIMEOUT_S), node.log()
     assert node.wait(0) == 0, node.log()
     total = sum(1 for m in off if m[0] in reliable)
