@@ -32,6 +32,7 @@ from . import CommandError
 from .ground_truth import truth_csv, truth_rows
 from .outputs import Output, check_outputs, commit, partial_path
 from .progress import StepBar, wanted, write
+from .run_end import report_end, write_failure, write_summary
 from .workers import default_workers, ordered_map
 
 SITE_MAX_AHEAD_M = 100.0  # the site's first instrument, at most this far ahead of the leading wheel at t = 0
@@ -210,16 +211,13 @@ def run_passage(args, scenario) -> int:
         try:
             failure = run.stream(mcap, progress=bar, stop=stop)
         except OSError as exc:  # a full disk: the recording so far stays FILE.partial
-            from .simulate import _write_failure
-            raise CommandError(_write_failure(exc, args)) from None
+            raise CommandError(write_failure(exc, args)) from None
         finally:
             bar.close()
         summary = run.summary(failure, stop)
         run.finish(failure, mcap, args.mcap, truth_file)
         if args.summary:
-            from .simulate import _write_summary
-            _write_summary(summary, args.summary)
-    from .simulate import report_end
+            write_summary(summary, args.summary)
     left = f"the recording so far is {mcap}" if mcap else "nothing recorded"
     return report_end(summary, f"a wheel group failed; no ground truth written, {left}",
                       "the outputs hold the passage up to there")
@@ -236,16 +234,3 @@ def run_passage_case(scenario, config, recording: Path | None) -> dict:
     failure = run.stream(partial)
     run.finish(failure, partial, recording, truth_path(recording, None))
     return run.summary(failure)
-
-
-def format_passage_lines(s: dict) -> list[str]:
-    lines = [f"train passage {s['scenario']}: {s['n_wheels']} wheels in {s['n_groups']} groups, {s['sim_time_s']:.4f} s "
-             f"simulated in {s['wall_time_s']:.2f} s on {s['where']} (real-time factor {s['real_time_factor']:.3f}; "
-             f"groups {s['group_wall_time_s']:.2f} s of core time, dt {s['dt_s']:g} s)",
-             f"  {s['passage']['solver_duration_s']}"]
-    if s["wheels"]:
-        worst = max(s["wheels"], key=lambda w: w["peak_contact_force_n"])
-        lines.append(f"  peak contact force     {worst['peak_contact_force_n'] / 1e3:9.2f} kN (wheel {worst['wheel']} at "
-                     f"{worst['peak_contact_force_time_s']:.5f} s)")
-    return lines
-
