@@ -217,6 +217,23 @@ def _complete_state(m, scale, coef, model, state, local, phi, work):
 
 
 @inline_kernel
+def _replay_step(m, scale, coef, replay, wheels, local, phi):
+    """One step of the replay state (`kernel_types.Replay`): the same HHT step as the whole state's,
+    with no constant load and, of the step's local forces, only the replayed wheels' rail forces
+    (not the vehicle side's force on the contact DOF, not the pads'). Called after the whole
+    state's step, before the local set is cleared."""
+    for j in range(m):
+        replay.phi[j] = 0.0
+    for w in range(wheels.x_m.size):
+        if replay.wheel_mask[w]:
+            for j in range(local.bounds[w], local.bounds[w + 1]):
+                if local.loc_dofs[j] != wheels.contact_dof[w]:
+                    replay.phi[j] = phi[j]
+    _free_response(coef, replay.model, replay.state, replay.work)
+    _complete_state(m, scale, coef, replay.model, replay.state, local, replay.phi, replay.work)
+
+
+@inline_kernel
 def _contact_totals(wheels, local, w):
     """Wheel w's normal force, force-weighted tread height and sections in contact."""
     normal = 0.0
@@ -360,14 +377,14 @@ def _leading_wheel(wheels):
 
 @kernel
 def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads, recording, outputs, stats,
-              scratch):
+              scratch, replay):
     """Advance up to n_steps, stopping early once the leading wheel reaches wheels.x_shift_m.
 
     The arguments are the groups of `kernel_types` (state, wheels' kinematics, stats and scratch
     updated in place). Samples every recording.out_every steps; every field_every steps (0: never)
     the displacements of field_dofs and each wheel's (world x, angle, normal force); every
-    probe_every steps (0: never) the probes. Returns (steps done, samples, field snapshots, probe
-    samples, status)."""
+    probe_every steps (0: never) the probes, of replay.state when replay.on (stepped alongside).
+    Returns (steps done, samples, field snapshots, probe samples, status)."""
     coef = solver.coef
     dt, scale = coef[8], 1.0 + coef[7]
     work, local, newton = scratch.step, scratch.local, scratch.newton
@@ -399,6 +416,8 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
         stats.overall[G_NEWTON_TOTAL] += iters
         stats.overall[G_NEWTON_MAX] = max(stats.overall[G_NEWTON_MAX], iters)
         _complete_state(m, scale, coef, model, state, local, newton.phi, work)
+        if replay.on:
+            _replay_step(m, scale, coef, replay, wheels, local, newton.phi)
         local_set.clear(m, local)
         sample = gstep % recording.out_every == 0
         _wheels_after_step(wheels, rail, state, local, recording, outputs, stats.per_wheel, n_out, sample, t_new, dt)
@@ -411,6 +430,6 @@ def run_steps(n_steps, step0, solver, model, state, rail, wheels, surface, pads,
             _sample_field(outputs, recording, state, wheels, n_field, t_new)
             n_field += 1
         if recording.probe_every > 0 and n_probes > 0 and gstep % recording.probe_every == 0:
-            _sample_probes(outputs, recording, state, n_probe, t_new)
+            _sample_probes(outputs, recording, replay.state if replay.on else state, n_probe, t_new)
             n_probe += 1
     return n_steps, n_out, n_field, n_probe, STATUS_OK

@@ -215,6 +215,20 @@ class StepWork(NamedTuple):
     active_force: np.ndarray
 
 
+class Replay(NamedTuple):
+    """A second, linear state of the same window driven only by the rail forces of some wheels
+    (`Simulation(probe_wheels=...)`): the track's response to those wheels, which the probes read
+    instead of the whole state. The vehicle DOFs carry no load in it (they stay at rest: K, C and M
+    do not couple them to the track). `on` False: not stepped (its arrays are empty)."""
+
+    on: bool
+    wheel_mask: np.ndarray  # bool per wheel: its rail forces drive the state
+    model: Model  # the window's matrices and factor with no constant load
+    state: State  # in place
+    phi: np.ndarray  # (capacity,): the local forces of the step that drive it
+    work: StepWork
+
+
 class Scratch(NamedTuple):
     step: StepWork
     local: LocalSet
@@ -238,7 +252,10 @@ def scratch_buffers(n_dofs: int, factor_size: int, capacity: int, n_wheels: int,
                     n_gaps: int) -> Scratch:
     """Work arrays of `run_steps`, allocated once per simulation. factor_size: `BlockLU.size`."""
     local, newton = local_buffers(n_dofs, capacity, n_wheels, n_sections)
-    step = StepWork(**{name: np.empty(n_dofs) for name in ("p", "q", "upred", "vpred", "ustar")},
+    return Scratch(step_buffers(n_dofs, factor_size, capacity, n_gaps), local, newton)
+
+
+def step_buffers(n_dofs: int, factor_size: int, capacity: int, n_gaps: int) -> StepWork:
+    return StepWork(**{name: np.empty(n_dofs) for name in ("p", "q", "upred", "vpred", "ustar")},
                     b=np.zeros(factor_size), work=np.zeros(factor_size), pad_dn=np.empty(n_gaps),
                     pad_vn=np.empty(n_gaps), active_slot=np.empty(capacity, dtype=INDEX), active_force=np.empty(capacity))
-    return Scratch(step, local, newton)

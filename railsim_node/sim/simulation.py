@@ -200,6 +200,11 @@ class SimState:
     steps: int = 0
     stats_w: np.ndarray = field(default_factory=lambda: np.zeros(0))
     stats_g: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    # The replay state (kernel_types.Replay) of Simulation(probe_wheels=...); empty without it.
+    replay_u: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    replay_v: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    replay_a: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    replay_fnl: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
 
 INDEX = ker.INDEX
@@ -229,9 +234,13 @@ def _shared_pattern(k: sp.csr_matrix, c: sp.csr_matrix) -> kt.SharedPattern:
 class Simulation:
     """The wheel-track model of one scenario. Build once, then step."""
 
-    def __init__(self, scenario: Scenario, probes: tuple[Probe, ...] = (), probe_every: int = 1):
+    def __init__(self, scenario: Scenario, probes: tuple[Probe, ...] = (), probe_every: int = 1,
+                 probe_wheels: tuple[int, ...] | None = None):
         """probes: linear read-outs at fixed world places (see probes.py), sampled every
-        `probe_every` steps into SampleBlock.probe_values."""
+        `probe_every` steps into SampleBlock.probe_values. probe_wheels: None, the probes read the
+        whole track; else the track's response to these wheels' contact forces only (a linear
+        state of the track stepped alongside, `kernel_types.Replay`): a decomposed passage's share
+        of a group whose other wheels are there as context."""
         self.scenario = scenario
         sc = scenario
         if not isinstance(probe_every, int) or probe_every < 1:
@@ -240,6 +249,7 @@ class Simulation:
         self.probe_every = probe_every if self.probes else 0
         self.vehicle = build_vehicle(sc)
         self.n_wheels = self.vehicle.n_wheels
+        self._probe_mask = self._probe_wheel_mask(probe_wheels)
         self.wheels = wheel_params(sc)
         self.wheel_offset_m = self.vehicle.wheel_offset_m
         self.static_wheel_load_n = self.vehicle.static_wheel_loads_n()
@@ -285,6 +295,25 @@ class Simulation:
         self.wall_time_s = 0.0
 
     # --- set-up ---------------------------------------------------------------------------
+
+    def _probe_wheel_mask(self, probe_wheels: tuple[int, ...] | None) -> np.ndarray | None:
+        """The probe_wheels as a mask; refused where the track is not linear in the wheels' forces."""
+        if probe_wheels is None:
+            return None
+        sc, n = self.scenario, self.n_wheels
+        wheels = tuple(probe_wheels)
+        if not wheels or len(set(wheels)) != len(wheels) or not all(
+                isinstance(w, (int, np.integer)) and 0 <= w < n for w in wheels):
+            raise ParameterError(f"probe_wheels: {wheels!r}; allowed: distinct wheel numbers in [0, {n - 1}]")
+        if sc.track.gap_sleepers:
+            raise ParameterError("track.gap_sleepers: hanging sleepers make the track nonlinear, so the "
+                                 "response to some wheels alone (probe_wheels) is undefined; allowed: []")
+        if sc.rail.initial_shape and sc.rail.axial_force_n != 0.0:
+            raise ParameterError("rail.axial_force_n: with rail.initial_shape it loads the track without any "
+                                 "wheel, which the response to some wheels (probe_wheels) leaves out; allowed: 0")
+        mask = np.zeros(n, dtype=np.bool_)
+        mask[list(wheels)] = True
+        return mask
 
     def _check_resolution(self) -> None:
         """Warn (one AccuracyWarning) when dt cannot resolve the contact; the warning stays in
@@ -427,12 +456,25 @@ class Simulation:
                                load_n=self._load)
         self._scratch = kt.scratch_buffers(sys_.n_dofs, self._factor.size, self.local_capacity, self.n_wheels,
                                            self._contact_points_m.size, len(self.scenario.track.gap_sleepers))
+        self._setup_replay()
         solver = self.scenario.solver
         self._solver = kt.Solver(coef=self._coef, newton_tol_m=solver.newton_tol_m,
                                  newton_max_iter=solver.newton_max_iter)
         dofs = sys_.dofs
         self._rail = kt.Rail(element_m=sys_.element_m, shear_parameter=sys_.element.shear_parameter,
                              w_dof=dofs.rail_w, theta_dof=dofs.rail_theta, sleeper_dof=dofs.sleeper)
+
+    def _setup_replay(self) -> None:
+        """The replay's model (the window's matrices, no constant load) and work arrays; empty ones
+        when the probes read the whole state."""
+        if self._probe_mask is None:
+            self._replay_model, self._replay_phi = self._model, np.zeros(0)
+            self._replay_work = kt.step_buffers(0, 0, 0, 0)
+            return
+        n, cap = self.system.n_dofs, self.local_capacity
+        self._replay_model = self._model._replace(load_n=np.zeros(n))
+        self._replay_phi = np.zeros(cap)
+        self._replay_work = kt.step_buffers(n, self._factor.size, cap, 0)
 
     def _observed_sleepers(self) -> np.ndarray:
         sc = self.scenario
@@ -574,7 +616,23 @@ class Simulation:
         st.stats_w = np.zeros((self.n_wheels, ker.S_WHEEL_FIELDS))
         st.stats_w[:, ker.S_LOSS_START] = -1.0
         st.stats_g = np.zeros(ker.G_FIELDS)
+        if self._probe_mask is not None:
+            self._replay_static(st, local)
         return st
+
+    def _replay_static(self, st: SimState, local: kt.LocalSet) -> None:
+        """The replay state at t = 0: at rest under the probe wheels' rail forces of the static
+        equilibrium (the whole state's track part is at rest under every wheel's)."""
+        dofs = self.system.dofs
+        fnl = np.zeros(self.system.n_dofs)
+        for w in np.flatnonzero(self._probe_mask):
+            loc = local.loc_dofs[local.bounds[w]:local.bounds[w + 1]].astype(np.int64)
+            loc = loc[loc != dofs.contact[w]]
+            fnl[loc] = st.fnl[loc]
+        track = np.arange(dofs.n_track)
+        st.replay_u = np.zeros_like(fnl)
+        st.replay_u[track] = spla.spsolve(self.system.stiffness[track][:, track].tocsc(), fnl[track])
+        st.replay_v, st.replay_a, st.replay_fnl = np.zeros_like(fnl), np.zeros_like(fnl), fnl
 
     def _static_guess(self) -> np.ndarray:
         """Track under the static wheel loads, the vehicle hung on the contact points above it."""
@@ -609,9 +667,12 @@ class Simulation:
 
     def _shift(self) -> None:
         st = self.state
-        for name in ("u", "v", "a"):
+        replay = self._probe_mask is not None
+        for name in ("u", "v", "a") + (("replay_u", "replay_v", "replay_a") if replay else ()):
             setattr(st, name, self.system.shift @ getattr(st, name))
         st.fnl = self.system.force_shift @ st.fnl
+        if replay:
+            st.replay_fnl = self.system.force_shift @ st.replay_fnl
         st.wheel_x -= self.system.bay_m
         st.window_origin_m += self.system.bay_m
         self._update_shape_load(st.window_origin_m)
@@ -658,7 +719,7 @@ class Simulation:
         args = (int(n_steps), int(st.steps), self._solver, self._model, kt.State(u=st.u, v=st.v, a=st.a, fnl=st.fnl),
                 self._rail, self._wheels(st.wheel_x, st.wheel_theta, st.wheel_omega, st.delta_prev, st.window_origin_m),
                 self._surface_args(), pads, recording, outputs, kt.Stats(per_wheel=st.stats_w, overall=st.stats_g),
-                self._scratch)
+                self._scratch, self._replay_args(st))
         if self._compiled_steps is None:
             result = ker.run_steps(*args)
             # numba types NamedTuple arguments in Python, field by field, on every call of the
@@ -667,6 +728,13 @@ class Simulation:
             self._compiled_steps = ker.run_steps.get_overload(tuple(numba.typeof(a) for a in args))
             return result
         return self._compiled_steps(*args)
+
+    def _replay_args(self, st: SimState) -> kt.Replay:
+        on = self._probe_mask is not None
+        return kt.Replay(on=on, wheel_mask=self._probe_mask if on else np.zeros(self.n_wheels, dtype=np.bool_),
+                         model=self._replay_model,
+                         state=kt.State(u=st.replay_u, v=st.replay_v, a=st.replay_a, fnl=st.replay_fnl),
+                         phi=self._replay_phi, work=self._replay_work)
 
     def advance_to(self, t_s: float) -> SampleBlock:
         """Step until the simulation time reaches t_s (to the nearest step)."""
