@@ -1,28 +1,34 @@
 """The decomposed passage (railsim_node.passage) against the coupled train (one window).
 
-    .venv/bin/python benchmarks/validation/passage_check.py [--wagons 1 3] [--friction 0.3 0.0]
+    .venv/bin/python benchmarks/validation/passage_check.py [--wagons 1 3] [--friction 0.0 0.3]
 
 Trains of 1, 3 (and, if asked, 10) wagons at 100 km/h, dt 1e-5, over the default instrument site,
 with 60 mm sharp flats on several wheels, among them the last wheel of wagon 0 and the first of
 wagon 1 (neighbouring bogies of two coupled wagons, 3.42 m apart), each timed to hit inside the
-site. The coupled model starts 2 m before the first group (whose leading wheel enters one
-influence length before the site) and runs to the passage's end. Criteria (issue 13): each wheel's
-detector peak within 1 %, each instrument channel within 1 % of its coupled peak (largest
-difference over the passage). With friction 0 the wheels roll rigidly (no creep slip at the
-impacts), which separates the track superposition from the wheels' phase. `--influence` adds a
-study of the influence length on the trains of `--study-wagons` (with a window of
-`--window-sleepers` so that it fits). The figures in docs/validation.md:
-`passage_check.py --wagons 1 3 --influence 10 15 --study-wagons 1 3` (~6 min on 2 cores) and
-`passage_check.py --wagons 10 --friction 0 --output passage_check_10` (~5 min).
-Writes docs/figures/passage_check.json and passage_check.png.
+site. The coupled model starts 3.5 m (more than a flat's revolution) before the first group (whose core's leading wheel enters one
+influence length L before the site) and runs to the passage's end; both models get a window that
+reaches L + 3.5 m + the site's length ahead of and behind the wheels. Criteria (issue 13): each
+wheel's detector peak within 1 %, each instrument channel within 1 % of its coupled peak (largest
+difference over the passage).
+
+Friction 0 (rigid rolling) is the primary case. With friction (Tab. 1: 0.3) each impact slips the
+flat wheel, so the coupled train's flats are not at their rigid-rolling angle when a group starts:
+`--phases coupled` starts each group's wheels at the coupled model's angle then (a validation-only
+input that isolates the decomposition from the phase definition), `rigid` is the product's
+definition. `--influence` adds a study of L on the trains of `--study-wagons` (one window for all
+lengths, sized for the longest). The figures in docs/validation.md:
+`passage_check.py --wagons 1 3 --influence 6.1 10 15 20 25` and
+`passage_check.py --wagons 10 --friction 0 --output passage_check_10`.
+Writes docs/figures/<output>.json and <output>.png.
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import time
 import warnings
-
 
 from common import save_fig, save_json
 
@@ -30,13 +36,20 @@ import matplotlib.pyplot as plt
 
 from railsim_node.instruments import load_instruments  # noqa: E402
 from railsim_node.instruments.instrument_set import probes_for  # noqa: E402
-from railsim_node.passage import Passage, compare, influence_length_m, plan_passage, run_coupled  # noqa: E402
+from railsim_node.passage import Passage, compare, impact_influence_length_m, plan_passage, run_coupled  # noqa: E402
+from railsim_node.passage.plan import site_extent_m  # noqa: E402
 from railsim_node.sim import load_scenario  # noqa: E402
+from railsim_node.sim.params import TrainWheel  # noqa: E402
+from railsim_node.sim.simulation import wheel_params  # noqa: E402
 from railsim_node.sim.vehicle import build_vehicle  # noqa: E402
+from railsim_node.sim.wheel import initial_rotation_rad  # noqa: E402
 
 SPEED_KMH = 100.0
-LEAD_M = 2.0  # the coupled train starts this far before the first group (its offset and truncation)
+# The coupled train starts this far before the first group: more than a flat's revolution (2 pi R =
+# 2.89 m), so every flat wheel makes at least one impact before the group starts (which it misses).
+LEAD_M = 3.5
 CRIB_CENTRES = (1.5, 2.5, 3.5, 4.5)  # mid-crib 1..4, in sleeper spacings
+FLAT = "{length_m: 0.06, angle_deg: 0.0, shape: sharp, depth_m: 0.0}"
 
 
 def flat_wheels(wagons: int) -> list[int]:
@@ -45,50 +58,91 @@ def flat_wheels(wagons: int) -> list[int]:
     return wheels + [4 * k + 2 for k in range(2, wagons)]
 
 
-def scenario(wagons: int, friction: float, influence_m: float | None = None, window_sleepers: int = 40):
+def window_for(reach_m: float, spacing_m: float) -> int:
+    return 2 * math.ceil(reach_m / spacing_m) + 1
+
+
+def scenario(wagons: int, friction: float, influence_m: float | None = None, window_reach_m: float | None = None):
+    """The train, its instrument configuration and L (the default for a train with flats if None)."""
     common = ["train.layout=train", f"train.wagons={wagons}", "solver.dt_s=1e-5", f"vehicle.speed_kmh={SPEED_KMH}",
-              "wheel.flats=[]", f"contact.friction_coefficient={friction}", f"track.window_sleepers={window_sleepers}"]
-    base = load_scenario(None, common)
+              f"contact.friction_coefficient={friction}"]
     cfg = load_instruments(None)
-    spacing = base.track.sleeper_spacing_m
-    lo = min(p.x_m if p.kind.startswith("rail") else p.sleeper * spacing for p in probes_for(cfg, base))
-    x0 = lo - (influence_m or influence_length_m(base)) - LEAD_M
-    probe = load_scenario(None, ["train.layout=train", f"train.wagons={wagons}"])
+    probe = load_scenario(None, common)  # the paper's flat on the leading wheel: a train with flats
+    length = impact_influence_length_m(probe) if influence_m is None else influence_m
+    lo, hi = site_extent_m(probes_for(cfg, probe), probe.track.sleeper_spacing_m)
+    x0 = lo - length - LEAD_M
+    reach = length + LEAD_M + (hi - lo) if window_reach_m is None else window_reach_m
+    common += [f"track.window_sleepers={window_for(reach, probe.track.sleeper_spacing_m)}", "wheel.flats=[]"]
     offsets = build_vehicle(probe).wheel_offset_m
     speed = SPEED_KMH / 3.6
     entries = []
     for j, w in enumerate(flat_wheels(wagons)):
-        x_hit = CRIB_CENTRES[j % len(CRIB_CENTRES)] * spacing
+        x_hit = CRIB_CENTRES[j % len(CRIB_CENTRES)] * probe.track.sleeper_spacing_m
         t_hit = (x_hit - x0 - offsets[w]) / speed
-        entries.append(f"{{index: {w}, flats: [{{length_m: 0.06, angle_deg: 0.0, shape: sharp, depth_m: 0.0}}], "
-                       f"first_flat_contact_time_s: {t_hit:.6f}}}")
+        entries.append(f"{{index: {w}, flats: [{FLAT}], first_flat_contact_time_s: {t_hit:.6f}}}")
     return load_scenario(None, [*common, f"vehicle.start_position_m={x0:.6f}",
-                                f"train.wheels=[{', '.join(entries)}]"]), cfg
+                                f"train.wheels=[{', '.join(entries)}]"]), cfg, length
 
 
-def check(wagons: int, friction: float, influence_m: float | None = None,
-          window_sleepers: int = 40) -> tuple[dict, object, object]:
-    sc, cfg = scenario(wagons, friction, influence_m, window_sleepers)
-    plan = plan_passage(sc, probes_for(cfg, sc), cfg.probe_every, influence_m=influence_m)
+def _phase_time_s(w, theta_rad: float, speed_m_s: float) -> float:
+    """first_flat_contact_time_s (>= 0) that starts wheel w at angle theta_rad."""
+    rigid_theta = initial_rotation_rad(dataclasses.replace(w, first_flat_contact_time_s=0.0), speed_m_s)
+    omega = speed_m_s / w.radius_m
+    return ((rigid_theta - theta_rad) / omega) % (2.0 * math.pi / omega)
+
+
+def with_coupled_phases(plan, angles: dict):
+    """The plan with each group's flat wheels starting at the coupled model's angle at its start."""
+    groups = []
+    for g in plan.groups:
+        sc = g.scenario
+        local = wheel_params(sc)
+        wheels = tuple(TrainWheel(index=w.index, flats=w.flats, extra_load_n=w.extra_load_n,
+                                  first_flat_contact_time_s=_phase_time_s(
+                                      local[w.index], angles[g.start_step][g.simulated_wheels[w.index]],
+                                      sc.vehicle.speed_m_s) if w.flats else w.first_flat_contact_time_s)
+                       for w in sc.train.wheels)
+        groups.append(dataclasses.replace(g, scenario=dataclasses.replace(
+            sc, train=dataclasses.replace(sc.train, wheels=wheels))))
+    return dataclasses.replace(plan, groups=tuple(groups))
+
+
+def group_cost(passage) -> list[dict]:
+    return [{**g, "us_per_step": 1e6 * g["wall_time_s"] / max(g["steps"], 1)} for g in passage.groups]
+
+
+def check(wagons: int, friction: float, influence_m: float | None = None, window_reach_m: float | None = None,
+          phases: str = "rigid", context_wagons: int = 1) -> tuple[dict, object, object]:
+    sc, cfg, length = scenario(wagons, friction, influence_m, window_reach_m)
+    plan = plan_passage(sc, probes_for(cfg, sc), cfg.probe_every, influence_m=length, context_wagons=context_wagons)
+    started = time.process_time()
+    coupled = run_coupled(sc, cfg, plan.end_step, angle_steps=tuple(g.start_step for g in plan.groups))
+    cpu_coupled = time.process_time() - started
+    if phases == "coupled":
+        plan = with_coupled_phases(plan, coupled.wheel_angle_rad)
     started = time.process_time()
     passage = Passage(plan, cfg).run()
     cpu_passage = time.process_time() - started
-    started = time.process_time()
-    coupled = run_coupled(sc, cfg, plan.end_step)
-    cpu_coupled = time.process_time() - started
     c = compare(passage, coupled)
     worst_signal = max(c["signals"].items(), key=lambda kv: kv[1]["relative"])
     measured = [w for w in c["wheels"] if w["relative"] is not None]
     worst_wheel = max(measured, key=lambda w: abs(w["relative"]))
-    out = {"wagons": wagons, "friction": friction, "window_sleepers": window_sleepers, "flat_wheels": flat_wheels(wagons),
-           "influence_m": plan.influence_m, "groups": passage.groups, "coupled": coupled.groups[0],
+    out = {"wagons": wagons, "friction": friction, "phases": phases, "context_wagons": context_wagons,
+           "window_sleepers": sc.track.window_sleepers, "flat_wheels": flat_wheels(wagons),
+           "influence_m": plan.influence_m, "groups": group_cost(passage), "coupled": group_cost(coupled)[0],
            "cpu_s": {"passage": cpu_passage, "coupled": cpu_coupled},
            "worst_signal": {"name": worst_signal[0], **worst_signal[1]}, "worst_wheel": worst_wheel, **c}
-    print(f"{wagons} wagons, friction {friction}, influence {plan.influence_m:.2f} m: worst signal {worst_signal[0]} {100 * worst_signal[1]['relative']:.3f} % "
+    print(f"{wagons} wagons, friction {friction} ({phases} phases), context {context_wagons}, L {plan.influence_m:.2f} m, "
+          f"window {sc.track.window_sleepers}: worst signal {worst_signal[0]} {100 * worst_signal[1]['relative']:.3f} % "
           f"of peak at {worst_signal[1]['at_s']:.5f} s; worst wheel {worst_wheel['wheel']} "
           f"{100 * worst_wheel['relative']:+.3f} %; CPU passage {cpu_passage:.0f} s, coupled {cpu_coupled:.0f} s",
           flush=True)
     return out, passage, coupled
+
+
+def label(out: dict) -> str:
+    phase = f" {out['phases']}" if out["friction"] else ""
+    return f"{out['wagons']}w mu {out['friction']:g}{phase}\nL {out['influence_m']:.1f} m ctx {out['context_wagons']}"
 
 
 def plot(cases: dict, name: str) -> None:
@@ -105,8 +159,7 @@ def plot(cases: dict, name: str) -> None:
         ax.plot(got.time_s[:n], got.channel("load")[:n] / 1e3, lw=0.8, ls="--", label="passage (groups)")
         ax.plot(ref.time_s[:n], (got.channel("load")[:n] - ref.channel("load")[:n]) / 1e3, lw=0.8,
                 label="difference")
-        ax.set(xlabel="t [s]", ylabel="crib 4 load [kN]",
-               title=f"{out['wagons']} wagons, friction {out['friction']}, influence {out['influence_m']:.1f} m")
+        ax.set(xlabel="t [s]", ylabel="crib 4 load [kN]", title=label(out).replace("\n", ", "))
         ax.legend(fontsize=7)
         ax = axes[row, 1]
         w = [x["wheel"] for x in out["wheels"]]
@@ -115,37 +168,41 @@ def plot(cases: dict, name: str) -> None:
         for level in (1.0, -1.0):
             ax.axhline(level, color="k", lw=0.5, ls=":")
         ax.set(xlabel="wheel (red: flat)", ylabel="detector peak, passage - coupled [%]")
-    labels = [f"{c[0]['wagons']}w mu {c[0]['friction']:g}\nL {c[0]['influence_m']:.1f} m" for c in cases.values()]
+    labels = [label(c[0]) for c in cases.values()]
     worst_signal = [100 * c[0]["worst_signal"]["relative"] for c in cases.values()]
     worst_wheel = [100 * abs(c[0]["worst_wheel"]["relative"]) for c in cases.values()]
     for ax, values, what in ((axes[-1, 0], worst_signal, "worst signal, % of its peak"),
                              (axes[-1, 1], worst_wheel, "worst detector peak, |%|")):
         ax.bar(range(len(values)), values)
         ax.axhline(1.0, color="k", lw=0.5, ls=":")
-        ax.set_xticks(range(len(values)), labels, fontsize=7)
+        ax.set_xticks(range(len(values)), labels, fontsize=6)
         ax.set(ylabel=what, yscale="log")
     save_fig(fig, "Decomposed passage versus the coupled train (100 km/h, dt 1e-5)", f"{name}.png")
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--wagons", type=int, nargs="+", default=[1, 3])
-    ap.add_argument("--friction", type=float, nargs="+", default=[0.3, 0.0])
+    ap.add_argument("--wagons", type=int, nargs="*", default=[1, 3])
+    ap.add_argument("--friction", type=float, nargs="+", default=[0.0, 0.3])
+    ap.add_argument("--phases", nargs="+", default=["coupled", "rigid"], choices=["coupled", "rigid"],
+                    help="wheel phases at a group's start when friction > 0")
+    ap.add_argument("--context", type=int, nargs="+", default=[1], help="context wagons on each side")
     ap.add_argument("--influence", type=float, nargs="*", default=[], help="influence lengths to study, m")
-    ap.add_argument("--output", default="passage_check", help="name of the .json and .png in docs/figures")
     ap.add_argument("--study-wagons", type=int, nargs="+", default=[1], help="trains of the influence study")
-    ap.add_argument("--window-sleepers", type=int, default=70, help="track window of the influence study")
+    ap.add_argument("--output", default="passage_check", help="name of the .json and .png in docs/figures")
     args = ap.parse_args()
     warnings.simplefilter("ignore")  # AccuracyWarnings: both models run at the same dt, compared with each other
     cases = {}
     for wagons in args.wagons:
         for friction in args.friction:
-            cases[f"{wagons}_wagons_friction_{friction}"] = check(wagons, friction)
+            for phases in (args.phases if friction else ["rigid"]):
+                for context in args.context:
+                    cases[f"{wagons}_wagons_friction_{friction}_{phases}_context_{context}"] = check(
+                        wagons, friction, phases=phases, context_wagons=context)
+    study_reach = max(args.influence, default=0.0) + LEAD_M + 3.0
     for wagons in args.study_wagons:
-        for friction in args.friction:
-            for length in args.influence:
-                cases[f"{wagons}_wagons_friction_{friction}_influence_{length}_m"] = check(
-                    wagons, friction, length, args.window_sleepers)
+        for length in args.influence:
+            cases[f"{wagons}_wagons_friction_0_influence_{length}_m"] = check(wagons, 0.0, length, study_reach)
     save_json(f"{args.output}.json", {key: c[0] for key, c in cases.items()})
     plot(cases, args.output)
 

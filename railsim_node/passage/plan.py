@@ -1,21 +1,25 @@
 """How a train's passage over a wayside site is cut into independently simulated wheel groups.
 
-A group is `wagons_per_group` whole wagons: couplers carry no vertical force, so wagons are
-independent vehicles, while the car body couples the two bogies of a wagon (a bogie cut out of
-its wagon would carry a different load and dynamics). What a group neglects is the track between
-it and its neighbours: the end axles of two coupled wagons are wagon_length - bogie_spacing -
-axle_spacing apart (3.42 m at the defaults), where the static deflection of a beam on an elastic
-foundation is -2.5 % of the deflection under a wheel (`docs/validation.md`, "Decomposed passage
-versus the coupled train").
+A group's core is `wagons_per_group` whole wagons; it is simulated together with its neighbours
+(`context_wagons` whole wagons on each side, where they exist), so the interaction across each
+coupling (end axles 3.42 m apart at the defaults: an impact's waves change the neighbour's
+contact force, and the neighbour's bowl the impact) is in the group's own contact forces. Whole
+wagons: couplers carry no vertical force, while the car body couples the two bogies of a wagon (a
+bogie cut out of its wagon would carry a different load). Only the core's contact forces drive the
+group's share of the site's probes: a linear state of the track stepped alongside
+(`Simulation(probe_wheels=...)`), so the shares of all groups add up to the track's response to
+every wheel (`docs/validation.md`, "Decomposed passage versus the coupled train").
 
-Each group runs in its own moving window from its leading wheel `influence_m` before the site's
-first probe until its last wheel is `influence_m` past the last probe. `influence_m` follows from
-the decay of the static response (a group whose flat would be at the rail then starts a little
-earlier), whose envelope is sqrt(2) exp(-beta x) (deflection, pad force;
-shear force exp(-beta x)), beta = (k / (4 E I L_p))^(1/4) with k the sleeper's support stiffness:
-outside it, a group's contribution to the site's signals is below `tolerance` of its value under
-the wheel. Its time offset in the passage is whole steps (a multiple of probe_every), so its probe
-samples fall on the passage's sample grid.
+Each group runs from its core's leading wheel `influence_m` before the site's first probe until
+its core's last wheel is `influence_m` past the last probe. With flats, `influence_m` is how far an
+impact's rail waves still reach the site (`impact_influence_length_m`, measured); round wheels
+need only the static decay, sqrt(2) exp(-beta x) (deflection, pad force; shear exp(-beta x)),
+beta = (k / (4 E I L_p))^(1/4) with k the sleeper's support stiffness (`influence_length_m`).
+A group's window is made long enough to hold the site over its whole run. Its time offset in the
+passage is whole steps (a multiple of probe_every), so its probe samples fall on the passage's
+sample grid. A flat's angle at a group's start is the train wheel's rigid-rolling angle then
+(V / R from t = 0): with friction the coupled train's wheels slip at each impact, which a group
+started later does not repeat.
 """
 
 from __future__ import annotations
@@ -34,6 +38,14 @@ from ..sim.vehicle import build_vehicle
 from ..sim.wheel import initial_rotation_rad
 
 DEFAULT_TOLERANCE = 1e-3
+WAGON_WHEELS = 4
+# How far a flat's impact still reaches the site's signals (docs/validation.md, "Decomposed passage
+# versus the coupled train", influence study): on Tab. 1's track, whose rail has no damping of its
+# own, the waves of an impact this far away are below 0.5 % of the site's peak (the rail foot's
+# acceleration, the slowest to decay); a track with other damping needs its own measurement.
+IMPACT_INFLUENCE_M = 40.0
+MAX_INFLUENCE_M = 200.0
+MAX_CONTEXT_WAGONS = 10
 # A group does not start with a flat this close to contact (beyond the flat's half angle): its
 # static equilibrium would have to be found on the flat, where the core's Newton does not converge.
 FLAT_CLEARANCE_RAD = 0.05
@@ -60,6 +72,13 @@ def influence_length_m(sc: Scenario, tolerance: float = DEFAULT_TOLERANCE) -> fl
     return decay_length_m(sc) * math.log(math.sqrt(2.0) / tolerance)
 
 
+def impact_influence_length_m(sc: Scenario) -> float:
+    """The default influence length: the impacts' reach when a wheel of the train has a flat,
+    else the static decay's (`influence_length_m`)."""
+    static = influence_length_m(sc)
+    return max(static, IMPACT_INFLUENCE_M) if any(w.flats for w in wheel_params(sc)) else static
+
+
 def site_extent_m(probes: tuple[Probe, ...], sleeper_spacing_m: float) -> tuple[float, float]:
     """World x of the first and the last probe."""
     if not probes:
@@ -79,7 +98,9 @@ class WheelGroup:
     static_wheel_load_n: np.ndarray
     start_step: int
     n_steps: int
-    scenario: Scenario  # the group alone: start position, its wheels' flats, phases and loads
+    scenario: Scenario  # the group's wagons (context ones too): start position, flats, phases and loads
+    simulated_wheels: tuple[int, ...] = ()  # train numbers of the scenario's wheels, in its order
+    probe_wheels: tuple[int, ...] | None = None  # the core's wheels in the scenario (None: it has no context)
 
     @property
     def end_step(self) -> int:
@@ -135,7 +156,7 @@ def _flat_at_contact(wheels: list[WheelParams], indices: range, start_s: float, 
 
 
 def _group_scenario(sc: Scenario, wagons: int, wheels: list[WheelParams], indices: range,
-                    start_m: float, start_s: float) -> Scenario:
+                    start_m: float, start_s: float, window_sleepers: int) -> Scenario:
     extra = _extra_load_n(sc)
     speed = sc.vehicle.speed_m_s
     own = tuple(TrainWheel(index=j, flats=wheels[i].flats,
@@ -147,6 +168,7 @@ def _group_scenario(sc: Scenario, wagons: int, wheels: list[WheelParams], indice
         train=dataclasses.replace(sc.train, layout="train", wagons=wagons, wheels=own),
         wheel=dataclasses.replace(sc.wheel, flats=()),
         vehicle=dataclasses.replace(sc.vehicle, start_position_m=start_m),
+        track=dataclasses.replace(sc.track, window_sleepers=window_sleepers),
         output=dataclasses.replace(sc.output, field_rate_hz=0.0))
 
 
@@ -155,40 +177,69 @@ def _window_reach_m(sc: Scenario) -> float:
     return (sc.track.window_sleepers // 2) * sc.track.sleeper_spacing_m
 
 
+def _window_sleepers_for(sc: Scenario, reach_m: float) -> int:
+    """The scenario's window, made long enough to reach reach_m ahead of and behind the wheels."""
+    return max(sc.track.window_sleepers, 2 * math.ceil(reach_m / sc.track.sleeper_spacing_m) + 1)
+
+
+def _start_step(sc: Scenario, wheels: list[WheelParams], simulated: range, lead_m: float, site: tuple[float, float],
+                influence: float, probe_every: int) -> int:
+    """The group's first step: its core's leading wheel (at lead_m in the train) `influence` before
+    the site, on the probe grid, earlier while a simulated wheel's flat would be at the rail."""
+    dt, speed, x0 = sc.solver.dt_s, sc.vehicle.speed_m_s, sc.vehicle.start_position_m
+    start = max(0, math.floor((site[0] - influence - x0 - lead_m) / speed / dt))
+    start -= start % probe_every
+    back = probe_every * math.ceil(FLAT_CLEARANCE_RAD * sc.wheel.radius_m / speed / dt / probe_every)
+    while start > 0 and _flat_at_contact(wheels, simulated, start * dt, speed):
+        start = max(0, start - back)  # earlier: a longer lead-in, never a shorter one
+    return start
+
+
 def plan_passage(sc: Scenario, probes: tuple[Probe, ...], probe_every: int = 1, wagons_per_group: int = 1,
-                 influence_m: float | None = None) -> PassagePlan:
-    """Cut the train of `sc` (layout `train` or `wagon`) into groups of whole wagons, in train order."""
+                 influence_m: float | None = None, context_wagons: int = 1) -> PassagePlan:
+    """Cut the train of `sc` (layout `train` or `wagon`) into groups of whole wagons, in train order.
+
+    Each group's core (`wagons_per_group` wagons) is simulated with up to `context_wagons` wagons
+    on each side as context: their wheels load the track the core's wheels run on, but only the
+    core's contact forces drive the group's share of the probes (`Simulation(probe_wheels=...)`)."""
     if sc.train.layout not in ("train", "wagon"):
         raise ParameterError(f"train.layout: {sc.train.layout!r}; a passage needs 'train' or 'wagon'")
     n_wagons = sc.train.wagons if sc.train.layout == "train" else 1
     if not isinstance(wagons_per_group, int) or not 1 <= wagons_per_group <= n_wagons:
         raise ParameterError(f"wagons_per_group: {wagons_per_group!r} is outside the allowed range [1, {n_wagons}]")
-    influence = influence_length_m(sc) if influence_m is None else float(influence_m)
+    if not isinstance(context_wagons, int) or not 0 <= context_wagons <= MAX_CONTEXT_WAGONS:
+        raise ParameterError(f"context_wagons: {context_wagons!r} is outside the allowed range [0, {MAX_CONTEXT_WAGONS}]")
+    influence = impact_influence_length_m(sc) if influence_m is None else float(influence_m)
+    if not 0.0 < influence <= MAX_INFLUENCE_M:
+        raise ParameterError(f"passage influence_m: {influence:.3g} m is outside the allowed range (0, {MAX_INFLUENCE_M:g}]")
     site = site_extent_m(probes, sc.track.sleeper_spacing_m)
-    reach = _window_reach_m(sc)
-    if not 0.0 < influence <= reach - (site[1] - site[0]):
-        raise ParameterError(
-            f"passage influence_m: {influence:.3g} m is outside the allowed range (0, {reach - site[1] + site[0]:.3g}] "
-            f"(the window's reach ahead of a wheel, track.window_sleepers // 2 bays, less the site's length)")
+    window = _window_sleepers_for(sc, influence + site[1] - site[0])
     wheels = wheel_params(sc)
-    dt, speed, x0 = sc.solver.dt_s, sc.vehicle.speed_m_s, sc.vehicle.start_position_m
-    wagon_wheels = 4
     groups = []
     for g, first_wagon in enumerate(range(0, n_wagons, wagons_per_group)):
-        k = min(wagons_per_group, n_wagons - first_wagon)
-        indices = range(first_wagon * wagon_wheels, (first_wagon + k) * wagon_wheels)
-        lead_m = -first_wagon * sc.train.wagon_length_m
-        probe = dataclasses.replace(sc, train=dataclasses.replace(sc.train, layout="train", wagons=k, wheels=()))
-        vehicle = build_vehicle(probe)  # offsets and statics of a group of k wagons
-        offsets = lead_m + vehicle.wheel_offset_m
-        start = max(0, math.floor((site[0] - influence - x0 - lead_m) / speed / dt))
-        start -= start % probe_every
-        back = probe_every * math.ceil(FLAT_CLEARANCE_RAD * sc.wheel.radius_m / speed / dt / probe_every)
-        while start > 0 and _flat_at_contact(wheels, indices, start * dt, speed):
-            start = max(0, start - back)  # earlier: a longer lead-in, never a shorter one
-        end = max(start, math.ceil((site[1] + influence - x0 - offsets.min()) / speed / dt))
-        start_s = start * dt
-        scenario = _group_scenario(sc, k, wheels, indices, x0 + lead_m + speed * start_s, start_s)
-        groups.append(WheelGroup(g, tuple(indices), offsets, build_vehicle(scenario).static_wheel_loads_n(),
-                                 start, end - start, scenario))
+        core = range(first_wagon, min(first_wagon + wagons_per_group, n_wagons))
+        simulated = range(max(0, core[0] - context_wagons), min(n_wagons, core[-1] + 1 + context_wagons))
+        groups.append(_group(sc, g, core, simulated, wheels, site, influence, probe_every, window))
     return PassagePlan(sc, tuple(groups), influence, site, len(wheels))
+
+
+def _group(sc: Scenario, index: int, core: range, simulated: range, wheels: list[WheelParams],
+           site: tuple[float, float], influence: float, probe_every: int, window: int) -> WheelGroup:
+    """One group: the wagons `simulated` (train numbers), of which `core` are the group's own."""
+    dt, speed, x0 = sc.solver.dt_s, sc.vehicle.speed_m_s, sc.vehicle.start_position_m
+    per_wagon, wagon_m = WAGON_WHEELS, sc.train.wagon_length_m
+    sim_wheels = range(simulated[0] * per_wagon, (simulated[-1] + 1) * per_wagon)
+    own = range((core[0] - simulated[0]) * per_wagon, (core[-1] + 1 - simulated[0]) * per_wagon)
+    first_m = -simulated[0] * wagon_m
+    probe = dataclasses.replace(sc, train=dataclasses.replace(sc.train, layout="train", wagons=len(simulated),
+                                                              wheels=()))
+    offsets = first_m + build_vehicle(probe).wheel_offset_m  # of the simulated wheels in the train
+    start = _start_step(sc, wheels, sim_wheels, offsets[own[0]], site, influence, probe_every)
+    end = max(start, math.ceil((site[1] + influence - x0 - offsets[own[-1]]) / speed / dt))
+    start_s = start * dt
+    scenario = _group_scenario(sc, len(simulated), wheels, sim_wheels, x0 + first_m + speed * start_s, start_s,
+                               window)
+    core_wheels = tuple(sim_wheels[j] for j in own)
+    probe_wheels = tuple(own) if len(own) < len(sim_wheels) else None  # None: the whole track state
+    return WheelGroup(index, core_wheels, offsets[list(own)], build_vehicle(scenario).static_wheel_loads_n()[list(own)],
+                      start, end - start, scenario, tuple(sim_wheels), probe_wheels)

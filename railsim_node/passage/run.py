@@ -39,27 +39,30 @@ class GroupTask:
     probes: tuple[Probe, ...]
     probe_every: int
     n_steps: int
+    probe_wheels: tuple[int, ...] | None = None  # the core's wheels in the scenario (None: all)
 
 
 @dataclass(frozen=True)
 class GroupResult:
     group: int
-    probe_values: np.ndarray  # (samples, probes) at the group's steps probe_every, 2 probe_every, ...
-    wheels: list[dict]  # Simulation.summary()["wheels"] of the group (its own numbering)
+    probe_values: np.ndarray  # (samples, probes) at the group's steps probe_every, ...: the core's share
+    wheels: list[dict]  # Simulation.summary()["wheels"] of the core's wheels, numbered 0.. in the core
     dofs: int
     steps: int
     wall_time_s: float
 
 
 def run_group(task: GroupTask) -> GroupResult:
-    """Simulate one group over its steps; its probe values in sample order."""
-    sim = Simulation(task.scenario, probes=task.probes, probe_every=task.probe_every)
+    """Simulate one group over its steps; its core's share of the probe values in sample order."""
+    sim = Simulation(task.scenario, probes=task.probes, probe_every=task.probe_every, probe_wheels=task.probe_wheels)
     parts = []
     while sim.steps < task.n_steps:
         parts.append(sim.step(min(CHUNK_STEPS, task.n_steps - sim.steps)).probe_values)
     values = np.concatenate(parts) if parts else np.zeros((0, len(task.probes)))
     summary = sim.summary()
-    return GroupResult(task.group, values, summary["wheels"], summary["dofs"], summary["steps"], sim.wall_time_s)
+    core = range(sim.n_wheels) if task.probe_wheels is None else task.probe_wheels
+    wheels = [{**summary["wheels"][j], "wheel": i} for i, j in enumerate(core)]
+    return GroupResult(task.group, values, wheels, summary["dofs"], summary["steps"], sim.wall_time_s)
 
 
 @dataclass(frozen=True)
@@ -92,6 +95,7 @@ class PassageResult:
     detector_wheels: list[dict]  # InstrumentSet.summary()["wheels"], train numbering
     core_wheels: list[dict] = field(default_factory=list)  # each group's per-wheel core figures, train numbering
     groups: list[dict] = field(default_factory=list)  # per group: wheels, start_step, steps, dofs, wall_time_s
+    wheel_angle_rad: dict[int, np.ndarray] = field(default_factory=dict)  # run_coupled: at the asked steps
 
 
 def _concatenate(readings: list[dict[str, Reading]]) -> dict[str, Reading]:
@@ -148,7 +152,7 @@ class Passage:
                                plan.static_wheel_load_n)
 
     def tasks(self) -> list[GroupTask]:
-        return [GroupTask(g.index, g.scenario, self.probes, self.config.probe_every, g.n_steps)
+        return [GroupTask(g.index, g.scenario, self.probes, self.config.probe_every, g.n_steps, g.probe_wheels)
                 for g in self.plan.groups]
 
     def stream(self, map: Callable = map) -> Iterator[tuple[ProbeBlock, dict[str, Reading], GroupResult]]:
@@ -188,13 +192,17 @@ def _group_record(g: WheelGroup, result: GroupResult) -> dict:
             "dofs": result.dofs, "wall_time_s": result.wall_time_s}
 
 
-def run_coupled(scenario: Scenario, config: InstrumentConfig, end_step: int,
-                chunk_steps: int = CHUNK_STEPS) -> PassageResult:
-    """The reference: the whole train in one window (today's model) over the same steps."""
+def run_coupled(scenario: Scenario, config: InstrumentConfig, end_step: int, chunk_steps: int = CHUNK_STEPS,
+                angle_steps: tuple[int, ...] = ()) -> PassageResult:
+    """The reference: the whole train in one window (today's model) over the same steps; with
+    `angle_steps`, the wheels' angles at those steps too (to start groups in the coupled phase)."""
     sim, iset = instrumented_simulation(scenario, config)
-    blocks, readings = [], []
+    blocks, readings, angles = [], [], {}
+    stops = sorted(s for s in set(angle_steps) if 0 <= s <= end_step)
     while sim.steps < end_step:
-        block = sim.step(min(chunk_steps, end_step - sim.steps))
+        if stops and stops[0] == sim.steps:
+            angles[stops.pop(0)] = sim.track_state().wheel_angle_rad
+        block = sim.step(min(chunk_steps, end_step - sim.steps, *(s - sim.steps for s in stops[:1])))
         blocks.append(ProbeBlock(block.probe_time_s, block.probe_values))
         readings.append(iset.process(block))
     summary = sim.summary()
@@ -202,7 +210,8 @@ def run_coupled(scenario: Scenario, config: InstrumentConfig, end_step: int,
                          np.concatenate([b.probe_values for b in blocks]), _concatenate(readings),
                          iset.summary()["wheels"], summary["wheels"],
                          [{"group": 0, "wheels": list(range(sim.n_wheels)), "start_step": 0,
-                           "steps": summary["steps"], "dofs": summary["dofs"], "wall_time_s": sim.wall_time_s}])
+                           "steps": summary["steps"], "dofs": summary["dofs"], "wall_time_s": sim.wall_time_s}],
+                         angles)
 
 
 def compare(passage: PassageResult, coupled: PassageResult) -> dict:

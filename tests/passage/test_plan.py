@@ -58,8 +58,9 @@ def test_offsets_start_and_end_one_influence_length_from_the_site():
     lo, hi = site_extent_m(probes_for(CONFIG, sc), sc.track.sleeper_spacing_m)
     v, dt, x0 = sc.vehicle.speed_m_s, sc.solver.dt_s, sc.vehicle.start_position_m
     for g in plan.groups:
-        lead = x0 + g.wheel_offset_m[0] + v * g.start_step * dt  # the group's leading wheel at its start
-        assert g.scenario.vehicle.start_position_m == pytest.approx(lead)
+        lead = x0 + g.wheel_offset_m[0] + v * g.start_step * dt  # the core's leading wheel at its start
+        ahead = sc.train.wagon_length_m if g.index > 0 else 0.0  # the context wagon ahead of it
+        assert g.scenario.vehicle.start_position_m == pytest.approx(lead + ahead)
         assert lo - plan.influence_m - v * dt <= lead <= lo - plan.influence_m
         last = x0 + g.wheel_offset_m[-1] + v * g.end_step * dt
         assert hi + plan.influence_m <= last <= hi + plan.influence_m + v * dt
@@ -90,7 +91,7 @@ def test_each_group_wheel_has_the_train_wheels_angle_at_the_group_start():
     v, r = sc.vehicle.speed_m_s, sc.wheel.radius_m
     for g in plan.groups:
         local = wheel_params(g.scenario)
-        for j, i in enumerate(g.wheels):
+        for j, i in enumerate(g.simulated_wheels):
             assert local[j].flats == train_wheels[i].flats
             if not local[j].flats:
                 continue
@@ -102,7 +103,9 @@ def test_each_group_wheel_has_the_train_wheels_angle_at_the_group_start():
 
 
 @pytest.mark.parametrize("kwargs, key", [({"wagons_per_group": 4}, "wagons_per_group"),
-                                         ({"influence_m": 30.0}, "influence_m")])
+                                         ({"influence_m": 300.0}, "influence_m"),
+                                         ({"influence_m": 0.0}, "influence_m"),
+                                         ({"context_wagons": -1}, "context_wagons")])
 def test_bad_plans_are_refused_naming_the_parameter(kwargs, key):
     with pytest.raises(ParameterError, match=key):
         plan_of(train(3), **kwargs)
@@ -143,7 +146,9 @@ def test_cost_and_memory_scale_with_the_groups(wagons):
     one = plan_of(train(1, "vehicle.start_position_m=-20.0")).groups[0]
     assert len(plan.groups) == wagons
     assert sum(g.n_steps for g in plan.groups) == pytest.approx(wagons * one.n_steps, abs=wagons)
-    assert all(g.scenario.train.wagons == 1 for g in plan.groups)  # each simulation holds one wagon
+    # Each simulation holds its wagon and a context wagon on each side (where there is one).
+    assert [g.scenario.train.wagons for g in plan.groups] == [2] + [3] * (wagons - 2) + [2]
+    assert [g.wheels for g in plan.groups] == [tuple(range(4 * k, 4 * k + 4)) for k in range(wagons)]
     passage = Passage(plan, CONFIG)
     passage.run(map=_constant_groups(plan, len(passage.probes)))
     assert passage.accumulator.peak_samples <= one.n_steps + 1
@@ -164,3 +169,32 @@ def test_a_group_does_not_start_with_a_flat_on_the_rail():
     start_s = group.start_step * sc.solver.dt_s
     assert start_s < planned and not _flat_at_contact(wheels, range(4), start_s, v)
     Simulation(group.scenario)  # its static equilibrium converges
+
+
+def test_each_group_holds_its_neighbours_as_context():
+    sc = train(4, "vehicle.start_position_m=-20.0")
+    plan = plan_of(sc)
+    assert [g.simulated_wheels for g in plan.groups] == [tuple(range(0, 8)), tuple(range(0, 12)),
+                                                          tuple(range(4, 16)), tuple(range(8, 16))]
+    assert [g.probe_wheels for g in plan.groups] == [(0, 1, 2, 3), (4, 5, 6, 7), (4, 5, 6, 7), (4, 5, 6, 7)]
+    for g in plan.groups:  # the probe wheels are the core, in the group's numbering
+        assert tuple(g.simulated_wheels[j] for j in g.probe_wheels) == g.wheels
+    alone = plan_of(sc, context_wagons=0)
+    assert all(g.probe_wheels is None and g.simulated_wheels == g.wheels for g in alone.groups)
+    # With or without context, a core's run is the same: its wheels over the site.
+    assert [g.start_step for g in alone.groups] == [g.start_step for g in plan.groups]
+    assert [g.n_steps for g in alone.groups] == [g.n_steps for g in plan.groups]
+
+
+def test_the_influence_length_covers_impacts_and_the_window_holds_the_site():
+    from railsim_node.passage.plan import IMPACT_INFLUENCE_M
+    round_wheels = train(2)
+    assert plan_of(round_wheels).influence_m == pytest.approx(influence_length_m(round_wheels))
+    flat = train(2, f"train.wheels=[{{index: 5, flats: [{FLAT}]}}]")
+    plan = plan_of(flat)
+    assert plan.influence_m == IMPACT_INFLUENCE_M > influence_length_m(flat)
+    lo, hi = plan.site_m
+    for g in plan.groups:  # the window reaches the site from the core's leading wheel at its start
+        reach = (g.scenario.track.window_sleepers // 2) * flat.track.sleeper_spacing_m
+        assert reach >= plan.influence_m + hi - lo
+    assert flat.track.window_sleepers == 40  # the scenario itself is left as it is

@@ -1,7 +1,10 @@
-"""The decomposed passage against the coupled model (one window) on one wagon, dt 1e-5, a 60 mm
-flat on wheel 1 timed to hit mid-crib 3 (issue 13's criteria: each wheel's detector peak within
-1 %, each instrument channel within 1 % of its peak)."""
+"""The decomposed passage against the coupled model (one window), dt 1e-5, 60 mm flats, rigid
+rolling (friction 0): issue 13's criteria (each wheel's detector peak within 1 %, each instrument
+channel within 1 % of its peak), the force replay's exactness, and context wheels kept out of the
+sum. Both models get a window that holds the site over the whole run (L + lead + site ahead)."""
 
+import dataclasses
+import math
 import warnings
 
 import numpy as np
@@ -9,44 +12,56 @@ import pytest
 
 from railsim_node.instruments import load_instruments
 from railsim_node.instruments.instrument_set import probes_for
-from railsim_node.passage import Passage, compare, plan_passage, run_coupled
-from railsim_node.sim import load_scenario
+from railsim_node.passage import GroupTask, Passage, compare, plan_passage, run_coupled, run_group
+from railsim_node.passage.plan import site_extent_m
+from railsim_node.sim import Simulation, load_scenario
 
 SPEED_M_S = 100.0 / 3.6
-SLEEPER_M = 0.5435
 CONFIG = load_instruments(None)
+FLAT = "{length_m: 0.06, angle_deg: 0.0, shape: sharp, depth_m: 0.0}"
+CRIB_M = (1.5 * 0.5435, 2.5 * 0.5435, 3.5 * 0.5435)  # mid-cribs 1-3
+WAGON_OFFSETS_M = (0.0, -1.85, -8.65, -10.5)
 
 
-def one_wagon(lead_m: float):
-    """Passage and coupled results; the coupled train starts lead_m before the group does (the
-    group's leading wheel enters one influence length before the site)."""
-    base = load_scenario(None, ["train.layout=train", "train.wagons=1"])
+def train(wagons: int, lead_m: float, flats: dict[int, float], friction: float = 0.0, influence_m=None):
+    """The train (flat wheel -> where it hits) whose core starts lead_m before the plan's first
+    group, and its plan; a window that reaches the site from L + lead_m away."""
+    base = load_scenario(None, ["train.layout=train", f"train.wagons={wagons}"])
     probes = probes_for(CONFIG, base)
-    lo = min(p.x_m if p.kind.startswith("rail") else p.sleeper * SLEEPER_M for p in probes)
-    x0 = lo - plan_passage(base, probes).influence_m - lead_m
-    t_hit = (3.5 * SLEEPER_M - x0 + 1.85) / SPEED_M_S  # wheel 1 (1.85 m behind) mid-crib 3
+    lo, hi = site_extent_m(probes, base.track.sleeper_spacing_m)
+    length = plan_passage(base, probes, influence_m=influence_m).influence_m  # base has a flat: the impacts' L
+    x0 = lo - length - lead_m
+    window = 2 * math.ceil((length + lead_m + hi - lo) / base.track.sleeper_spacing_m) + 1
+    wheels = ", ".join(f"{{index: {w}, flats: [{FLAT}], first_flat_contact_time_s: "
+                       f"{(x - x0 - WAGON_OFFSETS_M[w % 4] + (w // 4) * 13.92) / SPEED_M_S}}}"
+                       for w, x in flats.items())
     sc = load_scenario(None, [
-        "train.layout=train", "train.wagons=1", "solver.dt_s=1e-5", "wheel.flats=[]", f"vehicle.start_position_m={x0}",
-        f"train.wheels=[{{index: 1, flats: [{{length_m: 0.06, angle_deg: 0.0, shape: sharp, depth_m: 0.0}}], "
-        f"first_flat_contact_time_s: {t_hit}}}]"])
-    plan = plan_passage(sc, probes, CONFIG.probe_every)
+        "train.layout=train", f"train.wagons={wagons}", "solver.dt_s=1e-5", "wheel.flats=[]",
+        f"contact.friction_coefficient={friction}", f"track.window_sleepers={window}",
+        f"vehicle.start_position_m={x0}", f"train.wheels=[{wheels}]"])
+    return sc, plan_passage(sc, probes, CONFIG.probe_every, influence_m=length)
+
+
+def both(sc, plan):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # AccuracyWarning of dt 1e-5: both models alike
-        return plan, Passage(plan, CONFIG).run(), run_coupled(sc, CONFIG, plan.end_step)
+        return Passage(plan, CONFIG).run(), run_coupled(sc, CONFIG, plan.end_step)
 
 
-@pytest.fixture(scope="module")
-def together():
-    return one_wagon(0.0)
+def assert_within_one_percent(passage, coupled):
+    c = compare(passage, coupled)
+    assert max(w["coupled_peak_load_n"] for w in c["wheels"]) > 250e3  # a flat was measured
+    for w in c["wheels"]:
+        assert abs(w["relative"]) < 0.01, w
+        assert w["passage_bridge"] == w["coupled_bridge"]
+    for name, s in c["signals"].items():
+        assert s["relative"] < 0.01, (name, s)
 
 
-@pytest.fixture(scope="module")
-def later():
-    return one_wagon(2.0)
-
-
-def test_a_group_starting_with_the_train_is_the_coupled_model(together):
-    plan, passage, coupled = together
+@pytest.mark.slow
+def test_a_group_starting_with_the_train_is_the_coupled_model():
+    sc, plan = train(1, 0.0, {1: CRIB_M[2]})
+    passage, coupled = both(sc, plan)
     assert plan.groups[0].start_step == 0
     assert np.allclose(passage.probe_values, coupled.probe_values, rtol=0, atol=1e-9)
     c = compare(passage, coupled)
@@ -54,32 +69,70 @@ def test_a_group_starting_with_the_train_is_the_coupled_model(together):
     assert max(abs(w["relative"]) for w in c["wheels"]) < 1e-9
 
 
-def test_a_later_group_gives_every_wheels_detector_peak_within_one_percent(later):
-    plan, passage, coupled = later
-    assert plan.groups[0].start_step > 5000  # 2 m at 100 km/h
+@pytest.mark.slow
+def test_one_wagon_starting_later_meets_the_criteria():
+    """The group misses the impacts of more than a revolution (3.5 m) before its start."""
+    sc, plan = train(1, 3.5, {1: CRIB_M[2]})
+    passage, coupled = both(sc, plan)
+    assert plan.groups[0].start_step > 12000
     assert passage.probe_time_s.size == coupled.probe_time_s.size == plan.end_step
-    c = compare(passage, coupled)
-    assert max(w["coupled_peak_load_n"] for w in c["wheels"]) > 250e3  # the flat was measured
-    for w in c["wheels"]:
-        assert abs(w["relative"]) < 0.01, w
-        assert w["passage_bridge"] == w["coupled_bridge"]
+    assert_within_one_percent(passage, coupled)
 
 
-@pytest.mark.xfail(strict=True, reason="the flat's impacts before the group starts send rail waves to the site "
-                                        "from farther than the static influence length (docs/validation.md, "
-                                        "'Decomposed passage versus the coupled train')")
-def test_a_later_group_gives_every_signal_within_one_percent(later):
-    _, passage, coupled = later
-    for name, s in compare(passage, coupled)["signals"].items():
-        assert s["relative"] < 0.01, (name, s)
+@pytest.mark.slow
+def test_two_wagons_with_flats_across_the_coupling_meet_the_criteria():
+    """Wheels 3 and 4 (the end axles of two coupled wagons, 3.42 m apart) both flat: each group
+    holds the other wagon as context, so each impact's effect on the neighbour is in its forces."""
+    sc, plan = train(2, 3.5, {3: CRIB_M[1], 4: CRIB_M[2]})
+    assert [g.simulated_wheels for g in plan.groups] == [tuple(range(8))] * 2
+    passage, coupled = both(sc, plan)
+    assert_within_one_percent(passage, coupled)
+
+
+def short_group(wagons: int, context_wagons: int, steps: int = 3000):
+    sc, plan = train(wagons, 0.0, {3: CRIB_M[0], 4: CRIB_M[1]}, influence_m=2.0)
+    plan = plan_passage(sc, probes_for(CONFIG, sc), CONFIG.probe_every, influence_m=2.0,
+                        context_wagons=context_wagons)
+    return sc, plan, [dataclasses.replace(t, n_steps=steps) for t in Passage(plan, CONFIG).tasks()]
+
+
+def test_a_group_without_context_reads_the_whole_track():
+    """No context: the probes read the whole track state, which is the replay of every wheel's forces."""
+    sc, plan, tasks = short_group(2, 0)
+    task = tasks[0]
+    assert task.probe_wheels is None
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        whole = run_group(task).probe_values
+        sim = Simulation(task.scenario, probes=task.probes, probe_every=task.probe_every, probe_wheels=(0, 1, 2, 3))
+        replayed = sim.step(task.n_steps).probe_values
+    peak = np.abs(whole).max(axis=0)
+    assert (peak > 0).all()
+    assert np.abs(replayed - whole).max(axis=0) / peak == pytest.approx(0, abs=1e-9)
+
+
+def test_context_wheels_are_kept_out_of_the_sum():
+    sc, plan, tasks = short_group(2, 1)
+    assert [g.wheels for g in plan.groups] == [(0, 1, 2, 3), (4, 5, 6, 7)]
+    assert [t.probe_wheels for t in tasks] == [(0, 1, 2, 3), (4, 5, 6, 7)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        core = run_group(tasks[0])
+        context = run_group(dataclasses.replace(tasks[0], probe_wheels=(4, 5, 6, 7)))
+        whole = run_group(dataclasses.replace(tasks[0], probe_wheels=None))
+    assert [w["wheel"] for w in core.wheels] == [0, 1, 2, 3]  # the core's wheels only
+    assert [w["offset_m"] for w in core.wheels] == [w["offset_m"] for w in whole.wheels[:4]]
+    peak = np.abs(whole.probe_values).max(axis=0)
+    assert np.abs(core.probe_values + context.probe_values - whole.probe_values).max(axis=0) / peak == \
+        pytest.approx(0, abs=1e-9)
+    assert (np.abs(context.probe_values).max(axis=0) / peak > 0.05).any()  # the context does load the track
 
 
 def test_groups_on_local_processes_give_the_serial_result():
     from concurrent.futures import ProcessPoolExecutor
     sc = load_scenario(None, ["train.layout=train", "train.wagons=2", "solver.dt_s=1e-5", "wheel.flats=[]",
                               "vehicle.start_position_m=-2.0",
-                              f"train.wheels=[{{index: 4, flats: [{{length_m: 0.06, angle_deg: 0.0, shape: sharp, "
-                              f"depth_m: 0.0}}], first_flat_contact_time_s: 0.6}}]"])
+                              f"train.wheels=[{{index: 4, flats: [{FLAT}], first_flat_contact_time_s: 0.6}}]"])
     plan = plan_passage(sc, probes_for(CONFIG, sc), CONFIG.probe_every, influence_m=2.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
