@@ -29,6 +29,7 @@ import dataclasses
 import math
 import time
 import warnings
+from concurrent.futures import ProcessPoolExecutor
 
 from common import save_fig, save_json
 
@@ -108,21 +109,47 @@ def with_coupled_phases(plan, angles: dict):
 
 
 def group_cost(passage) -> list[dict]:
-    return [{**g, "us_per_step": 1e6 * g["wall_time_s"] / max(g["steps"], 1)} for g in passage.groups]
+    return [{**g, "us_per_step": 1e6 * g["wall_time_s"] / max(g["steps"], 1),
+             "cpu_us_per_step": 1e6 * g.get("cpu_time_s", 0.0) / max(g["steps"], 1)} for g in passage.groups]
+
+
+def coupled_timed(sc, cfg, end_step: int, angle_steps: tuple[int, ...]):
+    """run_coupled and the CPU time it took (in the process that runs it)."""
+    started = time.process_time()
+    result = run_coupled(sc, cfg, end_step, angle_steps=angle_steps)
+    return result, time.process_time() - started
+
+
+def passage_timed(plan, cfg, map_=map):
+    """The passage and its CPU time: this process's and, run elsewhere, every group's."""
+    started = time.process_time()
+    passage = Passage(plan, cfg).run(map=map_)
+    elsewhere = sum(g["cpu_time_s"] for g in passage.groups) if map_ is not map else 0.0
+    return passage, time.process_time() - started + elsewhere
+
+
+def run_both(plan, sc, cfg, phases: str, workers: int):
+    """The coupled model and the passage; with workers > 1 (rigid phases) the coupled model runs
+    in a process of its own while the groups run on `workers` others."""
+    angle_steps = tuple(g.start_step for g in plan.groups)
+    if workers > 1 and phases == "rigid":
+        with ProcessPoolExecutor(1) as one, ProcessPoolExecutor(workers) as pool:
+            future = one.submit(coupled_timed, sc, cfg, plan.end_step, angle_steps)
+            passage, cpu_passage = passage_timed(plan, cfg, pool.map)
+            coupled, cpu_coupled = future.result()
+        return passage, cpu_passage, coupled, cpu_coupled
+    coupled, cpu_coupled = coupled_timed(sc, cfg, plan.end_step, angle_steps)
+    if phases == "coupled":
+        plan = with_coupled_phases(plan, coupled.wheel_angle_rad)
+    passage, cpu_passage = passage_timed(plan, cfg)
+    return passage, cpu_passage, coupled, cpu_coupled
 
 
 def check(wagons: int, friction: float, influence_m: float | None = None, window_reach_m: float | None = None,
-          phases: str = "rigid", context_wagons: int = 1) -> tuple[dict, object, object]:
+          phases: str = "rigid", context_wagons: int = 1, workers: int = 1) -> tuple[dict, object, object]:
     sc, cfg, length = scenario(wagons, friction, influence_m, window_reach_m)
     plan = plan_passage(sc, probes_for(cfg, sc), cfg.probe_every, influence_m=length, context_wagons=context_wagons)
-    started = time.process_time()
-    coupled = run_coupled(sc, cfg, plan.end_step, angle_steps=tuple(g.start_step for g in plan.groups))
-    cpu_coupled = time.process_time() - started
-    if phases == "coupled":
-        plan = with_coupled_phases(plan, coupled.wheel_angle_rad)
-    started = time.process_time()
-    passage = Passage(plan, cfg).run()
-    cpu_passage = time.process_time() - started
+    passage, cpu_passage, coupled, cpu_coupled = run_both(plan, sc, cfg, phases, workers)
     c = compare(passage, coupled)
     worst_signal = max(c["signals"].items(), key=lambda kv: kv[1]["relative"])
     measured = [w for w in c["wheels"] if w["relative"] is not None]
@@ -180,6 +207,23 @@ def plot(cases: dict, name: str) -> None:
     save_fig(fig, "Decomposed passage versus the coupled train (100 km/h, dt 1e-5)", f"{name}.png")
 
 
+def plot_influence(outs: dict, name: str) -> None:
+    """The influence study: each signal's largest difference against L (one wagon, rigid rolling)."""
+    study = sorted((o for key, o in outs.items() if "_influence_" in key), key=lambda o: o["influence_m"])
+    if not study:
+        return
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    lengths = [o["influence_m"] for o in study]
+    for signal in ("rail_foot_4.acceleration_up", "crib_3.load", "crib_4.load", "pad_4.force", "sleeper_4_acc.acceleration_up"):
+        if signal in study[0]["signals"]:
+            ax.plot(lengths, [100 * o["signals"][signal]["relative"] for o in study], marker="o", label=signal)
+    ax.plot(lengths, [100 * o["worst_signal"]["relative"] for o in study], "k--", label="worst signal")
+    ax.axhline(0.5, color="k", lw=0.5, ls=":")
+    ax.set(xlabel="influence length L [m]", ylabel="largest difference, % of the coupled peak", yscale="log")
+    ax.legend(fontsize=7)
+    save_fig(fig, "Missed impacts against the influence length (1 wagon, friction 0)", f"{name}.png")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--wagons", type=int, nargs="*", default=[1, 3])
@@ -190,6 +234,8 @@ def main() -> None:
     ap.add_argument("--influence", type=float, nargs="*", default=[], help="influence lengths to study, m")
     ap.add_argument("--study-wagons", type=int, nargs="+", default=[1], help="trains of the influence study")
     ap.add_argument("--output", default="passage_check", help="name of the .json and .png in docs/figures")
+    ap.add_argument("--workers", type=int, default=1,
+                    help="local processes for the groups (rigid phases: the coupled model in one more)")
     args = ap.parse_args()
     warnings.simplefilter("ignore")  # AccuracyWarnings: both models run at the same dt, compared with each other
     cases = {}
@@ -198,13 +244,16 @@ def main() -> None:
             for phases in (args.phases if friction else ["rigid"]):
                 for context in args.context:
                     cases[f"{wagons}_wagons_friction_{friction}_{phases}_context_{context}"] = check(
-                        wagons, friction, phases=phases, context_wagons=context)
+                        wagons, friction, phases=phases, context_wagons=context, workers=args.workers)
     study_reach = max(args.influence, default=0.0) + LEAD_M + 3.0
     for wagons in args.study_wagons:
         for length in args.influence:
-            cases[f"{wagons}_wagons_friction_0_influence_{length}_m"] = check(wagons, 0.0, length, study_reach)
-    save_json(f"{args.output}.json", {key: c[0] for key, c in cases.items()})
+            cases[f"{wagons}_wagons_friction_0_influence_{length}_m"] = check(wagons, 0.0, length, study_reach,
+                                                                              workers=args.workers)
+    outs = {key: c[0] for key, c in cases.items()}
+    save_json(f"{args.output}.json", outs)
     plot(cases, args.output)
+    plot_influence(outs, f"{args.output}_influence")
 
 
 if __name__ == "__main__":

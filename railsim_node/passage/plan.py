@@ -89,8 +89,9 @@ def site_extent_m(probes: tuple[Probe, ...], sleeper_spacing_m: float) -> tuple[
 
 @dataclass(frozen=True)
 class WheelGroup:
-    """One independently simulated group: its wheels (train numbering), where its simulation
-    starts in the passage (`start_step`, its own step 0) and how long it runs."""
+    """One independently simulated group: its core's wheels (`wheels`, train numbering; offsets
+    and static loads of those), where its simulation starts in the passage (`start_step`, its own
+    step 0), how long it runs, and what it simulates (core and context wagons)."""
 
     index: int
     wheels: tuple[int, ...]
@@ -209,6 +210,9 @@ def plan_passage(sc: Scenario, probes: tuple[Probe, ...], probe_every: int = 1, 
         raise ParameterError(f"wagons_per_group: {wagons_per_group!r} is outside the allowed range [1, {n_wagons}]")
     if not isinstance(context_wagons, int) or not 0 <= context_wagons <= MAX_CONTEXT_WAGONS:
         raise ParameterError(f"context_wagons: {context_wagons!r} is outside the allowed range [0, {MAX_CONTEXT_WAGONS}]")
+    if sc.track.gap_sleepers:
+        raise ParameterError("track.gap_sleepers: hanging sleepers make the track nonlinear, so a passage "
+                             "cannot be superposed from groups; allowed: []")
     influence = impact_influence_length_m(sc) if influence_m is None else float(influence_m)
     if not 0.0 < influence <= MAX_INFLUENCE_M:
         raise ParameterError(f"passage influence_m: {influence:.3g} m is outside the allowed range (0, {MAX_INFLUENCE_M:g}]")

@@ -16,6 +16,7 @@ summed probes, as it would on the coupled model's.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
@@ -50,10 +51,12 @@ class GroupResult:
     dofs: int
     steps: int
     wall_time_s: float
+    cpu_time_s: float = 0.0  # of the process that ran it, over run_group
 
 
 def run_group(task: GroupTask) -> GroupResult:
     """Simulate one group over its steps; its core's share of the probe values in sample order."""
+    started = time.process_time()
     sim = Simulation(task.scenario, probes=task.probes, probe_every=task.probe_every, probe_wheels=task.probe_wheels)
     parts = []
     while sim.steps < task.n_steps:
@@ -62,7 +65,8 @@ def run_group(task: GroupTask) -> GroupResult:
     summary = sim.summary()
     core = range(sim.n_wheels) if task.probe_wheels is None else task.probe_wheels
     wheels = [{**summary["wheels"][j], "wheel": i} for i, j in enumerate(core)]
-    return GroupResult(task.group, values, wheels, summary["dofs"], summary["steps"], sim.wall_time_s)
+    return GroupResult(task.group, values, wheels, summary["dofs"], summary["steps"], sim.wall_time_s,
+                       time.process_time() - started)
 
 
 @dataclass(frozen=True)
@@ -188,8 +192,9 @@ class Passage:
 
 
 def _group_record(g: WheelGroup, result: GroupResult) -> dict:
-    return {"group": g.index, "wheels": list(g.wheels), "start_step": g.start_step, "steps": result.steps,
-            "dofs": result.dofs, "wall_time_s": result.wall_time_s}
+    return {"group": g.index, "wheels": list(g.wheels), "simulated_wheels": list(g.simulated_wheels),
+            "start_step": g.start_step, "steps": result.steps, "dofs": result.dofs,
+            "wall_time_s": result.wall_time_s, "cpu_time_s": result.cpu_time_s}
 
 
 def run_coupled(scenario: Scenario, config: InstrumentConfig, end_step: int, chunk_steps: int = CHUNK_STEPS,

@@ -111,6 +111,11 @@ def test_bad_plans_are_refused_naming_the_parameter(kwargs, key):
         plan_of(train(3), **kwargs)
 
 
+def test_a_nonlinear_track_is_refused():
+    with pytest.raises(ParameterError, match="track.gap_sleepers"):
+        plan_of(train(2, "track.gap_sleepers=[{sleeper: 3, gap_m: 0.001}]"))
+
+
 def test_a_single_wheel_is_not_a_train():
     with pytest.raises(ParameterError, match="train.layout"):
         plan_of(load_scenario(None, []))
