@@ -15,7 +15,9 @@ its core's last wheel is `influence_m` past the last probe. With flats, `influen
 impact's rail waves still reach the site (`impact_influence_length_m`, measured); round wheels
 need only the static decay, sqrt(2) exp(-beta x) (deflection, pad force; shear exp(-beta x)),
 beta = (k / (4 E I L_p))^(1/4) with k the sleeper's support stiffness (`influence_length_m`).
-A group's window is made long enough to hold the site over its whole run. Its time offset in the
+A group's window is made long enough to hold the site over its whole run, and moves when the
+train's leading wheel passes a sleeper (`window_phase_m`), so its full-FE bays around the wheels
+are where the coupled train's are. Its time offset in the
 passage is whole steps (a multiple of probe_every), so its probe samples fall on the passage's
 sample grid. A flat's angle at a group's start is the train wheel's rigid-rolling angle then
 (V / R from t = 0): with friction the coupled train's wheels slip at each impact, which a group
@@ -102,6 +104,7 @@ class WheelGroup:
     scenario: Scenario  # the group's wagons (context ones too): start position, flats, phases and loads
     simulated_wheels: tuple[int, ...] = ()  # train numbers of the scenario's wheels, in its order
     probe_wheels: tuple[int, ...] | None = None  # the core's wheels in the scenario (None: it has no context)
+    window_phase_m: float = 0.0  # Simulation(window_phase_m=...): the train's window shifts and full bays
 
     @property
     def end_step(self) -> int:
@@ -246,4 +249,14 @@ def _group(sc: Scenario, index: int, core: range, simulated: range, wheels: list
     core_wheels = tuple(sim_wheels[j] for j in own)
     probe_wheels = tuple(own) if len(own) < len(sim_wheels) else None  # None: the whole track state
     return WheelGroup(index, core_wheels, offsets[list(own)], build_vehicle(scenario).static_wheel_loads_n()[list(own)],
-                      start, end - start, scenario, tuple(sim_wheels), probe_wheels)
+                      start, end - start, scenario, tuple(sim_wheels), probe_wheels,
+                      _window_phase_m(-first_m, sc.track.sleeper_spacing_m))
+
+
+def _window_phase_m(behind_m: float, spacing_m: float) -> float:
+    """The window phase that makes a simulation whose leading wheel is behind_m behind the train's
+    move its window when the train's leading wheel passes a sleeper: then its full and reduced bays
+    are the coupled train's, in the same world places at the same times (the probes read the rail
+    through them)."""
+    phase = behind_m % spacing_m
+    return 0.0 if phase >= spacing_m * (1.0 - 1e-12) else phase

@@ -41,6 +41,7 @@ class GroupTask:
     probe_every: int
     n_steps: int
     probe_wheels: tuple[int, ...] | None = None  # the core's wheels in the scenario (None: all)
+    window_phase_m: float = 0.0  # Simulation(window_phase_m=...)
 
 
 @dataclass(frozen=True)
@@ -57,7 +58,8 @@ class GroupResult:
 def run_group(task: GroupTask) -> GroupResult:
     """Simulate one group over its steps; its core's share of the probe values in sample order."""
     started = time.process_time()
-    sim = Simulation(task.scenario, probes=task.probes, probe_every=task.probe_every, probe_wheels=task.probe_wheels)
+    sim = Simulation(task.scenario, probes=task.probes, probe_every=task.probe_every, probe_wheels=task.probe_wheels,
+                     window_phase_m=task.window_phase_m)
     parts = []
     while sim.steps < task.n_steps:
         parts.append(sim.step(min(CHUNK_STEPS, task.n_steps - sim.steps)).probe_values)
@@ -156,8 +158,8 @@ class Passage:
                                plan.static_wheel_load_n)
 
     def tasks(self) -> list[GroupTask]:
-        return [GroupTask(g.index, g.scenario, self.probes, self.config.probe_every, g.n_steps, g.probe_wheels)
-                for g in self.plan.groups]
+        return [GroupTask(g.index, g.scenario, self.probes, self.config.probe_every, g.n_steps, g.probe_wheels,
+                          g.window_phase_m) for g in self.plan.groups]
 
     def stream(self, map: Callable = map) -> Iterator[tuple[ProbeBlock, dict[str, Reading], GroupResult]]:
         """Per group, in train order: the passage's newly final probe samples, their instrument

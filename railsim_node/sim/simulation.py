@@ -235,12 +235,14 @@ class Simulation:
     """The wheel-track model of one scenario. Build once, then step."""
 
     def __init__(self, scenario: Scenario, probes: tuple[Probe, ...] = (), probe_every: int = 1,
-                 probe_wheels: tuple[int, ...] | None = None):
+                 probe_wheels: tuple[int, ...] | None = None, window_phase_m: float = 0.0):
         """probes: linear read-outs at fixed world places (see probes.py), sampled every
         `probe_every` steps into SampleBlock.probe_values. probe_wheels: None, the probes read the
         whole track; else the track's response to these wheels' contact forces only (a linear
         state of the track stepped alongside, `kernel_types.Replay`): a decomposed passage's share
-        of a group whose other wheels are there as context."""
+        of a group whose other wheels are there as context. window_phase_m (in [0, sleeper
+        spacing)): the window moves when the leading wheel is this far short of a sleeper, so a
+        group of a train's wheels gets the train's full and reduced bays (0: at the sleeper)."""
         self.scenario = scenario
         sc = scenario
         if not isinstance(probe_every, int) or probe_every < 1:
@@ -255,10 +257,8 @@ class Simulation:
         self.static_wheel_load_n = self.vehicle.static_wheel_loads_n()
         self._setup_wheels()
         bay = sc.track.sleeper_spacing_m
-        spread_bays = self._spread_bays()
-        self.track = dataclasses.replace(sc.track, window_sleepers=sc.track.window_sleepers + spread_bays)
-        self._x_lo = (sc.track.window_sleepers // 2 + spread_bays) * bay
-        sweep = [(self._x_lo + d + self.sections_m[0], self._x_lo + d + bay + self.sections_m[-1])
+        self._place_window(window_phase_m)
+        sweep = [(self._lead_lo + d + self.sections_m[0], self._lead_lo + d + bay + self.sections_m[-1])
                  for d in self.wheel_offset_m]
         self.system: LinearSystem = build_system(sc.rail, self.track, self.vehicle, full_bays(self.track, sweep))
         self.dt_s = sc.solver.dt_s
@@ -325,6 +325,19 @@ class Simulation:
         self.accuracy_warnings = [self.resolution.message()] if self.resolution.problems() else []
         for text in self.accuracy_warnings:
             warnings.warn(text, AccuracyWarning, stacklevel=3)
+
+    def _place_window(self, window_phase_m: float) -> None:
+        """The window's length and where the leading wheel is in it: at window x _lead_lo just after
+        a shift, moving it at _lead_lo + one bay (x_lo: the window's middle, a sleeper)."""
+        sc = self.scenario
+        bay = sc.track.sleeper_spacing_m
+        spread_bays = self._spread_bays()
+        self.track = dataclasses.replace(sc.track, window_sleepers=sc.track.window_sleepers + spread_bays)
+        self._x_lo = (sc.track.window_sleepers // 2 + spread_bays) * bay
+        if not 0.0 <= window_phase_m < bay:
+            raise ParameterError(f"window_phase_m: {window_phase_m!r} is outside the allowed range [0, {bay:g})")
+        self._window_phase_m = float(window_phase_m)
+        self._lead_lo = self._x_lo - self._window_phase_m
 
     def _spread_bays(self) -> int:
         """The bays between the leading and the last wheel. The window holds window_sleepers // 2
@@ -393,7 +406,7 @@ class Simulation:
         bay = sys_.bay_m
         n_sl = sc.track.window_sleepers
         x0 = sc.vehicle.start_position_m
-        self._origin0 = math.floor(x0 / bay) * bay - self._x_lo
+        self._origin0 = math.floor((x0 + self._window_phase_m) / bay) * bay - self._x_lo
         self._wheel_x0 = x0 - self._origin0 + self.wheel_offset_m
         ahead = sys_.rail_length_m - (self._x_lo + bay)
         behind = self._wheel_x0.min()
@@ -410,8 +423,8 @@ class Simulation:
         h = sys_.element_m
         need = [dofs.contact]
         for d in self.wheel_offset_m:
-            lo = self._x_lo + d + self.sections_m[0] - 2 * h
-            hi = self._x_lo + d + sys_.bay_m + self.sections_m[-1] + 2 * h
+            lo = self._lead_lo + d + self.sections_m[0] - 2 * h
+            hi = self._lead_lo + d + sys_.bay_m + self.sections_m[-1] + 2 * h
             nodes = np.arange(max(0, int(lo / h)), min(dofs.n_nodes, int(hi / h) + 2))
             if (dofs.rail_w[nodes] < 0).any():
                 raise ParameterError("track.full_bays: the full-FE zone does not cover the contact zone; "
@@ -533,7 +546,7 @@ class Simulation:
                          friction=self._friction, creep_saturation=self._creep_saturation,
                          spin_inertia_kg_m2=self._spin_inertia, sections_m=self._contact_points_m,
                          tread_floor_m=self._tread_floor, delta_prev=delta_prev,
-                         window_origin_m=origin, x_shift_m=self._x_lo + self.system.bay_m,
+                         window_origin_m=origin, x_shift_m=self._lead_lo + self.system.bay_m,
                          candidate_gap_m=self._gap_limit_m)
 
     def _surface_args(self) -> kt.Surface:
@@ -689,7 +702,7 @@ class Simulation:
         out = self._alloc_outputs(n_steps)
         done, written, written_f, written_p = 0, 0, 0, 0
         while done < n_steps:
-            if st.wheel_x.max() >= self._x_lo + self.system.bay_m:
+            if st.wheel_x.max() >= self._lead_lo + self.system.bay_m:
                 self._shift()
             self._cover_surface(st.window_origin_m, st.wheel_x)
             k, n_out, n_f, n_p, status = self._run_kernel(n_steps - done, out.after(written, written_f, written_p))

@@ -1,6 +1,7 @@
 """The passage's plan: wheel groups, influence length, time offsets and wheel phases, and the
 streaming superposition's bookkeeping (no simulation: groups' results are given)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -203,3 +204,33 @@ def test_the_influence_length_covers_impacts_and_the_window_holds_the_site():
         reach = (g.scenario.track.window_sleepers // 2) * flat.track.sleeper_spacing_m
         assert reach >= plan.influence_m + hi - lo
     assert flat.track.window_sleepers == 40  # the scenario itself is left as it is
+
+
+def _full_world_bays(sim):
+    """World bay numbers (bay j from sleeper j) that are full FE in the simulation's window now."""
+    e, rail_w = sim.track.elements_per_bay, sim.system.dofs.rail_w
+    first = int(round(sim.state.window_origin_m / sim.system.bay_m))
+    return {first + j for j in range(sim.track.window_sleepers - 1) if rail_w[j * e + 1] >= 0}
+
+
+def test_a_group_gets_the_trains_full_bays_where_its_wheels_are():
+    """A group's window moves when the train's leading wheel passes a sleeper (window_phase_m), so
+    its full-FE bays around its wheels are the coupled train's, whose probes read the rail there."""
+    from railsim_node.sim import Simulation
+    sc = train(3, "vehicle.start_position_m=-20.0", "track.window_sleepers=30")
+    plan = plan_of(sc, influence_m=2.0)
+    last = plan.groups[-1]
+    assert 0.0 < last.window_phase_m < sc.track.sleeper_spacing_m  # 13.92 m is not whole bays
+    start_s = last.start_step * sc.solver.dt_s
+    coupled = Simulation(dataclasses.replace(sc, vehicle=dataclasses.replace(
+        sc.vehicle, start_position_m=sc.vehicle.start_position_m + sc.vehicle.speed_m_s * start_s)))
+    phased = Simulation(last.scenario, window_phase_m=last.window_phase_m)
+    unphased = Simulation(last.scenario)
+    bay = sc.track.sleeper_spacing_m
+    near = {int(math.floor((coupled.state.window_origin_m + x) / bay)) + k
+            for x in coupled.state.wheel_x[4:] for k in (-1, 0, 1)}  # the bays under the group's wheels
+    assert near <= _full_world_bays(coupled)
+    assert _full_world_bays(phased) & near == _full_world_bays(coupled) & near
+    assert _full_world_bays(unphased) != _full_world_bays(phased)
+    with pytest.raises(ParameterError, match="window_phase_m"):
+        Simulation(last.scenario, window_phase_m=bay)
