@@ -1,25 +1,24 @@
 """The decomposed passage (railsim_node.passage) against the coupled train (one window).
 
-    .venv/bin/python benchmarks/validation/passage_check.py [--wagons 1 3] [--friction 0.0 0.3]
+    .venv/bin/python benchmarks/validation/passage_check.py [--wagons 3 1] [--friction 0.0 0.3] [--workers 2]
 
 Trains of 1, 3 (and, if asked, 10) wagons at 100 km/h, dt 1e-5, over the default instrument site,
 with 60 mm sharp flats on several wheels, among them the last wheel of wagon 0 and the first of
 wagon 1 (neighbouring bogies of two coupled wagons, 3.42 m apart), each timed to hit inside the
-site. The coupled model starts 3.5 m (more than a flat's revolution) before the first group (whose core's leading wheel enters one
-influence length L before the site) and runs to the passage's end; both models get a window that
-reaches L + 3.5 m + the site's length ahead of and behind the wheels. Criteria (issue 13): each
-wheel's detector peak within 1 %, each instrument channel within 1 % of its coupled peak (largest
-difference over the passage).
+site. The coupled model starts 3.5 m (more than a flat's revolution) before the first group, whose
+core's leading wheel enters one influence length L before the site, and runs to the passage's
+end; both models get a window that reaches L + 3.5 m + the site's length ahead of and behind the
+wheels. Criteria (issue 13): each wheel's detector peak within 1 %, each instrument channel within
+1 % of its coupled peak (largest difference over the passage).
 
 Friction 0 (rigid rolling) is the primary case. With friction (Tab. 1: 0.3) each impact slips the
 flat wheel, so the coupled train's flats are not at their rigid-rolling angle when a group starts:
 `--phases coupled` starts each group's wheels at the coupled model's angle then (a validation-only
 input that isolates the decomposition from the phase definition), `rigid` is the product's
 definition. `--influence` adds a study of L on the trains of `--study-wagons` (one window for all
-lengths, sized for the longest). The figures in docs/validation.md:
-`passage_check.py --wagons 1 3 --influence 6.1 10 15 20 25` and
-`passage_check.py --wagons 10 --friction 0 --output passage_check_10`.
-Writes docs/figures/<output>.json and <output>.png.
+lengths, sized for the longest). The figures in docs/validation.md ("Decomposed passage versus the
+coupled train") and the commands that made them are listed there.
+Writes docs/figures/<output>.json, <output>.png (and <output>_influence.png with --influence).
 """
 
 from __future__ import annotations
