@@ -16,6 +16,7 @@ summed probes, as it would on the coupled model's.
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Callable, Iterator
 
@@ -39,27 +40,35 @@ class GroupTask:
     probes: tuple[Probe, ...]
     probe_every: int
     n_steps: int
+    probe_wheels: tuple[int, ...] | None = None  # the core's wheels in the scenario (None: all)
+    window_phase_m: float = 0.0  # Simulation(window_phase_m=...)
 
 
 @dataclass(frozen=True)
 class GroupResult:
     group: int
-    probe_values: np.ndarray  # (samples, probes) at the group's steps probe_every, 2 probe_every, ...
-    wheels: list[dict]  # Simulation.summary()["wheels"] of the group (its own numbering)
+    probe_values: np.ndarray  # (samples, probes) at the group's steps probe_every, ...: the core's share
+    wheels: list[dict]  # Simulation.summary()["wheels"] of the core's wheels, numbered 0.. in the core
     dofs: int
     steps: int
     wall_time_s: float
+    cpu_time_s: float = 0.0  # of the process that ran it, over run_group
 
 
 def run_group(task: GroupTask) -> GroupResult:
-    """Simulate one group over its steps; its probe values in sample order."""
-    sim = Simulation(task.scenario, probes=task.probes, probe_every=task.probe_every)
+    """Simulate one group over its steps; its core's share of the probe values in sample order."""
+    started = time.process_time()
+    sim = Simulation(task.scenario, probes=task.probes, probe_every=task.probe_every, probe_wheels=task.probe_wheels,
+                     window_phase_m=task.window_phase_m)
     parts = []
     while sim.steps < task.n_steps:
         parts.append(sim.step(min(CHUNK_STEPS, task.n_steps - sim.steps)).probe_values)
     values = np.concatenate(parts) if parts else np.zeros((0, len(task.probes)))
     summary = sim.summary()
-    return GroupResult(task.group, values, summary["wheels"], summary["dofs"], summary["steps"], sim.wall_time_s)
+    core = range(sim.n_wheels) if task.probe_wheels is None else task.probe_wheels
+    wheels = [{**summary["wheels"][j], "wheel": i} for i, j in enumerate(core)]
+    return GroupResult(task.group, values, wheels, summary["dofs"], summary["steps"], sim.wall_time_s,
+                       time.process_time() - started)
 
 
 @dataclass(frozen=True)
@@ -92,6 +101,7 @@ class PassageResult:
     detector_wheels: list[dict]  # InstrumentSet.summary()["wheels"], train numbering
     core_wheels: list[dict] = field(default_factory=list)  # each group's per-wheel core figures, train numbering
     groups: list[dict] = field(default_factory=list)  # per group: wheels, start_step, steps, dofs, wall_time_s
+    wheel_angle_rad: dict[int, np.ndarray] = field(default_factory=dict)  # run_coupled: at the asked steps
 
 
 def _concatenate(readings: list[dict[str, Reading]]) -> dict[str, Reading]:
@@ -148,8 +158,8 @@ class Passage:
                                plan.static_wheel_load_n)
 
     def tasks(self) -> list[GroupTask]:
-        return [GroupTask(g.index, g.scenario, self.probes, self.config.probe_every, g.n_steps)
-                for g in self.plan.groups]
+        return [GroupTask(g.index, g.scenario, self.probes, self.config.probe_every, g.n_steps, g.probe_wheels,
+                          g.window_phase_m) for g in self.plan.groups]
 
     def stream(self, map: Callable = map) -> Iterator[tuple[ProbeBlock, dict[str, Reading], GroupResult]]:
         """Per group, in train order: the passage's newly final probe samples, their instrument
@@ -184,17 +194,22 @@ class Passage:
 
 
 def _group_record(g: WheelGroup, result: GroupResult) -> dict:
-    return {"group": g.index, "wheels": list(g.wheels), "start_step": g.start_step, "steps": result.steps,
-            "dofs": result.dofs, "wall_time_s": result.wall_time_s}
+    return {"group": g.index, "wheels": list(g.wheels), "simulated_wheels": list(g.simulated_wheels),
+            "start_step": g.start_step, "steps": result.steps, "dofs": result.dofs,
+            "wall_time_s": result.wall_time_s, "cpu_time_s": result.cpu_time_s}
 
 
-def run_coupled(scenario: Scenario, config: InstrumentConfig, end_step: int,
-                chunk_steps: int = CHUNK_STEPS) -> PassageResult:
-    """The reference: the whole train in one window (today's model) over the same steps."""
+def run_coupled(scenario: Scenario, config: InstrumentConfig, end_step: int, chunk_steps: int = CHUNK_STEPS,
+                angle_steps: tuple[int, ...] = ()) -> PassageResult:
+    """The reference: the whole train in one window (today's model) over the same steps; with
+    `angle_steps`, the wheels' angles at those steps too (to start groups in the coupled phase)."""
     sim, iset = instrumented_simulation(scenario, config)
-    blocks, readings = [], []
+    blocks, readings, angles = [], [], {}
+    stops = sorted(s for s in set(angle_steps) if 0 <= s <= end_step)
     while sim.steps < end_step:
-        block = sim.step(min(chunk_steps, end_step - sim.steps))
+        if stops and stops[0] == sim.steps:
+            angles[stops.pop(0)] = sim.track_state().wheel_angle_rad
+        block = sim.step(min(chunk_steps, end_step - sim.steps, *(s - sim.steps for s in stops[:1])))
         blocks.append(ProbeBlock(block.probe_time_s, block.probe_values))
         readings.append(iset.process(block))
     summary = sim.summary()
@@ -202,7 +217,8 @@ def run_coupled(scenario: Scenario, config: InstrumentConfig, end_step: int,
                          np.concatenate([b.probe_values for b in blocks]), _concatenate(readings),
                          iset.summary()["wheels"], summary["wheels"],
                          [{"group": 0, "wheels": list(range(sim.n_wheels)), "start_step": 0,
-                           "steps": summary["steps"], "dofs": summary["dofs"], "wall_time_s": sim.wall_time_s}])
+                           "steps": summary["steps"], "dofs": summary["dofs"], "wall_time_s": sim.wall_time_s}],
+                         angles)
 
 
 def compare(passage: PassageResult, coupled: PassageResult) -> dict:
