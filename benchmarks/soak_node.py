@@ -2,6 +2,7 @@
 
     .venv/bin/python benchmarks/soak_node.py                # 30 minutes, files in a temporary directory
     .venv/bin/python benchmarks/soak_node.py --minutes 5 --settle-minutes 1 --out soak/
+    .venv/bin/python benchmarks/soak_node.py --minutes 8 --settle-minutes 2 --no-view   # the recording alone
 
 The node runs at real_time_factor 1, dt 1e-5, recording (record_path) and rerun:=save, until
 stopped. Every --sample-s seconds the node process's resident memory and CPU time (psutil) are
@@ -10,10 +11,13 @@ is stopped with SIGINT and the files are checked: `rerun rrd verify` on the .rrd
 summary statistics against a streaming count of its messages.
 
 Printed, from --settle-minutes (default 5: start-up, JIT and allocator warm-up are over) to the
-last sample: RSS first/last and its slope (MB per minute), CPU seconds per simulated second
+last sample: RSS first/last and its slope (MB per minute, and MB per simulated second, which a
+loaded machine does not change: what grows per message or per chunk grows per simulated second;
+anonymous memory beside it, the heaps without mapped files), CPU seconds per simulated second
 (first/last minute of the window, and its slope per minute), the achieved real-time factor and the
 file checks. A leak shows as a positive RSS slope; a cost that grows with the run length as a
-positive CPU slope. Exit code 0 when the files are complete and consistent, 1 otherwise.
+positive CPU slope. --no-record / --no-view turn a sink off, to tell their shares apart. Exit
+code 0 when the files are complete and consistent, 1 otherwise.
 """
 
 from __future__ import annotations
@@ -45,6 +49,7 @@ class Sample:
     wall_s: float
     sim_s: float
     rss_mb: float
+    anon_mb: float  # of which anonymous memory (heaps, not mapped files)
     cpu_s: float
 
 
@@ -55,6 +60,8 @@ def _args(argv):
     p.add_argument("--sample-s", type=float, default=5.0, help="seconds between samples")
     p.add_argument("--out", type=Path, default=None, help="directory for the files (default: a temporary one, "
                                                           "removed at the end)")
+    p.add_argument("--no-record", action="store_true", help="record_path:='' (to tell the sinks' share apart)")
+    p.add_argument("--no-view", action="store_true", help="rerun:=off")
     p.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
                    help="another node parameter (e.g. -p output_rate_hz:=2000.0)")
     a = p.parse_args(argv)
@@ -107,6 +114,17 @@ def _slope_per_min(t_s: np.ndarray, y: np.ndarray) -> float:
     return float(np.polyfit(t_s / 60.0, y, 1)[0]) if len(t_s) > 1 else float("nan")
 
 
+def _slope(x: np.ndarray, y: np.ndarray) -> float:
+    return float(np.polyfit(x, y, 1)[0]) if len(x) > 1 and np.ptp(x) > 0 else float("nan")
+
+
+def _anon_mb(pid: int) -> float:
+    """RssAnon of the process (Linux), MB: what grows when a heap does."""
+    with open(f"/proc/{pid}/status") as f:
+        kb = next(int(line.split()[1]) for line in f if line.startswith("RssAnon:"))
+    return kb * 1024 / 1e6
+
+
 def _report(samples: list[Sample], settle_s: float) -> None:
     window = [s for s in samples if s.wall_s >= settle_s]
     if len(window) < 3:
@@ -115,6 +133,7 @@ def _report(samples: list[Sample], settle_s: float) -> None:
     t = np.array([s.wall_s for s in window])
     sim = np.array([s.sim_s for s in window])
     rss = np.array([s.rss_mb for s in window])
+    anon = np.array([s.anon_mb for s in window])
     cpu = np.array([s.cpu_s for s in window])
     d_sim, d_cpu = np.diff(sim), np.diff(cpu)
     ok = d_sim > 0
@@ -128,6 +147,9 @@ def _report(samples: list[Sample], settle_s: float) -> None:
           f"time, {len(window)} samples")
     print(f"RSS: {rss[0]:.1f} MB first, {rss[-1]:.1f} MB last, max {rss.max():.1f} MB, "
           f"slope {_slope_per_min(t, rss):+.3f} MB/min")
+    # Per simulated second: what a leak per message or per chunk costs, whatever the machine's load.
+    print(f"RSS slope per simulated second: {_slope(sim, rss):+.4f} MB/s (anonymous memory "
+          f"{anon[0]:.1f} -> {anon[-1]:.1f} MB, {_slope(sim, anon):+.4f} MB/s)")
     print(f"CPU per simulated second: {minute('first'):.2f} s first minute, {minute('last'):.2f} s last minute, "
           f"{(cpu[-1] - cpu[0]) / (sim[-1] - sim[0]):.2f} s over the window, "
           f"slope {_slope_per_min(t_mid, ratio):+.4f} s/s per min")
@@ -160,8 +182,9 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     mcap, rrd = out / "soak.mcap", out / "soak.rrd"
     domain, env = _env()
-    params = ["real_time_factor:=1.0", "dt_s:=1e-5", "duration_s:=0.0", f"record_path:={mcap}", "rerun:=save",
-              f"rerun_path:={rrd}", *a.params]
+    params = ["real_time_factor:=1.0", "dt_s:=1e-5", "duration_s:=0.0",
+              "record_path:=''" if a.no_record else f"record_path:={mcap}",
+              *(["rerun:=off"] if a.no_view else ["rerun:=save", f"rerun_path:={rrd}"]), *a.params]
     cmd = [str(NODE), "--ros-args", *(x for prm in params for x in ("-p", prm))]
     print("node:", " ".join(cmd), flush=True)
     log = open(out / "node.log", "w")
@@ -177,10 +200,10 @@ def main(argv=None) -> int:
             clock.spin_for(a.sample_s)
             cpu = ps.cpu_times()
             samples.append(Sample(time.monotonic() - started, clock.sim_s, ps.memory_info().rss / 1e6,
-                                  cpu.user + cpu.system))
+                                  _anon_mb(proc.pid), cpu.user + cpu.system))
             s = samples[-1]
-            print(f"  {s.wall_s / 60:6.2f} min  sim {s.sim_s:9.3f} s  RSS {s.rss_mb:7.1f} MB  CPU {s.cpu_s:8.1f} s",
-                  flush=True)
+            print(f"  {s.wall_s / 60:6.2f} min  sim {s.sim_s:9.3f} s  RSS {s.rss_mb:7.1f} MB  "
+                  f"anon {s.anon_mb:7.1f} MB  CPU {s.cpu_s:8.1f} s", flush=True)
     finally:
         if proc.poll() is None:
             proc.send_signal(signal.SIGINT)
@@ -189,7 +212,7 @@ def main(argv=None) -> int:
         log.close()
     print(f"node exit code {code}")
     _report(samples, a.settle_minutes * 60)
-    good = code == 0 and _check_mcap(mcap) & _check_rrd(rrd)
+    good = code == 0 and (a.no_record or _check_mcap(mcap)) & (a.no_view or _check_rrd(rrd))
     if a.out is None:
         shutil.rmtree(out, ignore_errors=True)
     else:
