@@ -21,6 +21,12 @@ from .diagnostics import NodeStatus, diagnostic_array
 from .messages import clock_message, scenario_yaml, stamp_ns, wire_messages
 
 CONNECT_TIMEOUT_S = 1.0  # rerun=connect: how long the start waits to see a viewer listen
+# rerun=save alone (no viewer waits for the picture): the view is logged in batches of this many
+# track snapshots (0.1 s of sim time at the default 2 kHz), each batch one rerun chunk per entity.
+# rerun-sdk 0.41's file sink keeps every chunk's entry of the .rrd footer in memory until the file
+# is closed (about 1 kB each, growing with the run: docs/performance.md); the live modes keep the
+# sink's small default batches, which a viewer shows with less delay.
+SAVE_BATCH_FRAMES = 200
 
 
 @dataclass(frozen=True)
@@ -200,9 +206,10 @@ class NodeOutputs:
         s = self.settings
         bind, port = parse_bind(s.rerun_bind)
         try:
+            batch = {"min_batch_frames": SAVE_BATCH_FRAMES} if modes == {"save"} else {}
             sink = RerunSink.for_mode(",".join(sorted(modes)), sim, path=path, url=s.rerun_url or None, bind=bind,
                                       port=port, scale=float(s.rerun_scale),
-                                      calm_frame_every=int(s.rerun_calm_every))
+                                      calm_frame_every=int(s.rerun_calm_every), **batch)
         except OSError as exc:
             raise ParameterError(f"parameter rerun_path: cannot write {path or exc.filename}: "
                                  f"{exc.strerror or exc}") from None
