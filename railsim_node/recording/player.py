@@ -145,10 +145,27 @@ class _Wake:
     STOP = "stop"
 
 
+class WallClock:
+    """The player's time: the steady wall clock, and the waits it schedules by. A test gives the
+    player a clock it drives itself, so what it checks does not depend on the machine's load."""
+
+    def now(self) -> float:
+        return time.perf_counter()
+
+    def wait(self, cond: threading.Condition, timeout: float | None) -> None:
+        """Sleep (cond held) until notified or timeout s have passed."""
+        cond.wait(timeout=timeout)
+
+    def spin(self) -> None:
+        """One turn of the busy wait before a message falls due."""
+        time.sleep(0)
+
+
 class Player:
     def __init__(self, recordings: list[Recording], node, opts: PlayOptions,
-                 on_publish: Callable[[RawMessage, float], None] | None = None):
+                 on_publish: Callable[[RawMessage, float], None] | None = None, clock: WallClock | None = None):
         self.recordings = recordings
+        self._wall = clock or WallClock()
         self.opts = opts
         self.node = node
         self.on_publish = on_publish
@@ -222,7 +239,7 @@ class Player:
             if not self._paused:
                 return False
             self._paused = False
-            self._anchor_wall = time.perf_counter()
+            self._anchor_wall = self._wall.now()
             self._anchor_log = self._now_log
             self._cond.notify_all()
             return True
@@ -239,7 +256,7 @@ class Player:
             return False
         with self._cond:
             if not self._paused:  # re-anchor, so the time played so far stays as it was
-                self._anchor_log, self._anchor_wall = self._playback_time(), time.perf_counter()
+                self._anchor_log, self._anchor_wall = self._playback_time(), self._wall.now()
             self._rate = float(rate)
             self._cond.notify_all()
             return True
@@ -269,7 +286,7 @@ class Player:
         with self._cond:
             position = max(int(time_ns), self.start_ns)
             self._seek_ns = self._anchor_log = self._now_log = position
-            self._anchor_wall = time.perf_counter()
+            self._anchor_wall = self._wall.now()
             self._cond.notify_all()
             return position
 
@@ -285,7 +302,7 @@ class Player:
     def _playback_time(self) -> int:
         if self._paused:
             return self._now_log
-        return self._anchor_log + int((time.perf_counter() - self._anchor_wall) * self._rate * 1e9)
+        return self._anchor_log + int((self._wall.now() - self._anchor_wall) * self._rate * 1e9)
 
     # -- playback (one thread) ----------------------------------------------------------------
     def _messages(self, start_ns: int) -> Iterator[RawMessage]:
@@ -297,11 +314,11 @@ class Player:
         return heapq.merge(*streams, key=lambda m: m.log_time)
 
     def run(self) -> PlayStats:
-        started = time.perf_counter()
+        started = self._wall.now()
         if self.opts.delay_s > 0:
             with self._cond:
                 self._cond.wait_for(lambda: self._stopped, timeout=self.opts.delay_s)
-        self._next_clock = time.perf_counter()
+        self._next_clock = self._wall.now()
         try:
             while not self._stopped:
                 messages = iter(self._messages(self.start_ns))
@@ -309,14 +326,14 @@ class Player:
                 if first is None:
                     break
                 with self._cond:
-                    self._anchor_wall = time.perf_counter()
+                    self._anchor_wall = self._wall.now()
                     self._anchor_log = self._now_log = self.start_ns
                 self._play_once(itertools.chain([first], messages))
                 if not self.opts.loop or self._stopped:
                     break
                 self.stats.loops += 1
         finally:
-            self.stats.wall_s = time.perf_counter() - started
+            self.stats.wall_s = self._wall.now() - started
             with self._cond:
                 self._finished = True
                 self._cond.notify_all()
@@ -365,7 +382,7 @@ class Player:
             if wake == _Wake.SEEK:
                 return self._take_seek()
             self.publishers[msg.topic].publish(msg.data)
-            now = time.perf_counter()
+            now = self._wall.now()
             self.stats.published += 1
             if wake == _Wake.STEP:
                 with self._cond:
@@ -413,9 +430,9 @@ class Player:
         """Paused (lock held): sleep until notified or the next /clock is due."""
         timeout = None
         if self._clock_pub is not None:
-            timeout = max(self._next_clock - time.perf_counter(), 0.0)
-        self._cond.wait(timeout=timeout)
-        self._publish_clock(time.perf_counter())
+            timeout = max(self._next_clock - self._wall.now(), 0.0)
+        self._wall.wait(self._cond, timeout)
+        self._publish_clock(self._wall.now())
 
     def _wait_for(self, log_time: int) -> str:
         """Block until log_time is due, a step while paused, a seek or a stop (a `_Wake`)."""
@@ -432,7 +449,7 @@ class Player:
                         return _Wake.STEP
                     self._idle_wait()
                     continue
-                now = time.perf_counter()
+                now = self._wall.now()
                 due = self._anchor_wall + (log_time - self._anchor_log) / self._rate / 1e9
                 self._publish_clock(now)
                 remaining = due - now
@@ -442,9 +459,9 @@ class Player:
                     timeout = remaining - BUSY_WAIT_S
                     if self._clock_pub is not None:
                         timeout = min(timeout, max(self._next_clock - now, 0.0))
-                    self._cond.wait(timeout=timeout)
+                    self._wall.wait(self._cond, timeout)
                     continue
-            time.sleep(0)  # last millisecond: spin for precise timing
+            self._wall.spin()  # last millisecond: spin for precise timing
 
 
 def open_recordings(paths: Iterable) -> list[Recording]:

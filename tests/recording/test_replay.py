@@ -12,26 +12,44 @@ import pytest
 from recording_helpers import RAILSIM, REPO, run_railsim, start_replay, synthetic_file
 
 from railsim_node.recording import Recording
-from railsim_node.recording.player import Player, PlayOptions, open_recordings
+from railsim_node.recording.player import Player, PlayOptions, WallClock, open_recordings
 
-# Timing tolerance (stated): a message is published at its due wall time
-# anchor + (log_time - start) / rate (anchor fitted as the median offset) with a median error
-# below 0.5 ms, 90 % within 3 ms and none later than 25 ms (on a shared 2-core machine the process
-# is descheduled for a few ms now and then; it then catches up without dropping anything); the
-# median error of the spacing between consecutive messages is below 0.5 ms and the whole span is
-# right within 5 ms. Measured on an idle machine: median ~0.03 ms, 95 % < 0.2 ms.
-MEDIAN_S = 0.0005
-P90_S = 0.003
-LATE_MAX_S = 0.025
-SPACING_MEDIAN_S = 0.0005
-SPAN_S = 0.005
+# Timing is checked on a clock the test drives (SteppedClock), so it holds on a loaded machine as on
+# a fast one: a timed wait passes its whole timeout (at least SPIN_S, as a real one takes some time),
+# one turn of the busy wait SPIN_S. Every message
+# is then published at its due time anchor + (log_time - start) / rate, never before it and at most
+# one turn after; a player held up for HOLD_S (a descheduled process) publishes what fell due meanwhile
+# at once, in order, and the next message on time again.
+SPIN_S = 1e-4
+HOLD_S = 0.0255  # off the messages' 1 ms grid, so each is clearly before or after the hold's end
+HELD_AFTER = 40  # published messages before the hold
+FLOAT_S = 1e-9  # rounding of the clock's sums
 
 
-def _play(ros, paths, **opts):
+class SteppedClock(WallClock):
+    def __init__(self):
+        self.t = 0.0
+
+    def now(self) -> float:
+        return self.t
+
+    def wait(self, cond, timeout) -> None:
+        assert timeout is not None, "an untimed wait: nothing in these tests pauses the player"
+        self.t += max(timeout, SPIN_S)
+
+    def spin(self) -> None:
+        self.t += SPIN_S
+
+
+def _play(ros, paths, clock=None, on_publish=None, **opts):
     """Run a Player in this process; [(RawMessage, wall time)] in publish order."""
     published = []
-    player = Player(open_recordings(paths), ros.node, PlayOptions(**opts),
-                    on_publish=lambda m, t: published.append((m, t)))
+
+    def record(m, t):
+        published.append((m, t))
+        if on_publish is not None:
+            on_publish(len(published))
+    player = Player(open_recordings(paths), ros.node, PlayOptions(**opts), on_publish=record, clock=clock)
     stats = player.run()
     return published, stats, player
 
@@ -39,18 +57,36 @@ def _play(ros, paths, **opts):
 @pytest.mark.parametrize("rate", [1.0, 10.0])
 def test_timing_follows_log_time(ros, tmp_path, rate):
     path = synthetic_file(tmp_path / "t.mcap", n=100, spacing_ns=10_000_000)  # 1 s, 110 messages
-    published, stats, _ = _play(ros, [path], rate=rate)
+    clock = SteppedClock()
+
+    def hold(count: int) -> None:
+        if count == HELD_AFTER:
+            clock.t += HOLD_S
+    published, stats, _ = _play(ros, [path], clock=clock, on_publish=hold, rate=rate)
     assert len(published) == 110
     log = np.array([m.log_time for m, _ in published]) / 1e9
+    assert np.all(np.diff(log) >= 0)  # in log_time order, nothing dropped (the count above)
     wall = np.array([t for _, t in published])
-    offset = np.median(wall - log / rate)  # the schedule's anchor, fitted
-    err = wall - (offset + log / rate)
-    abs_err = np.abs(err)
-    assert np.median(abs_err) < MEDIAN_S and np.percentile(abs_err, 90) < P90_S, np.percentile(abs_err, [50, 90])
-    assert abs_err.max() < LATE_MAX_S, (err.min(), err.max())
-    spacing_err = np.abs(np.diff(wall) - np.diff(log) / rate)
-    assert np.median(spacing_err) < SPACING_MEDIAN_S
-    assert abs((wall[-1] - wall[0]) - (log[-1] - log[0]) / rate) < SPAN_S
+    err = wall - (wall[0] + (log - log[0]) / rate)  # the first message is due at the anchor
+    resumed_s = wall[HELD_AFTER - 1] + HOLD_S
+    late = np.flatnonzero(err > SPIN_S + FLOAT_S)
+    assert err.min() > -FLOAT_S, err.min()  # never early
+    # Late: exactly the messages that fell due during the hold, all published when it ended.
+    assert list(late) == [i for i in range(HELD_AFTER, 110) if wall[0] + (log[i] - log[0]) / rate < resumed_s]
+    assert len(late) >= 1 and np.allclose(wall[late], resumed_s, rtol=0, atol=FLOAT_S)
+    assert stats.max_late_s == pytest.approx(err.max(), abs=FLOAT_S)
+    assert abs((wall[-1] - wall[0]) - (log[-1] - log[0]) / rate) <= SPIN_S + FLOAT_S
+
+
+def test_wall_clock_never_early(ros, tmp_path):
+    """The real clock: no message goes out before its due time, however loaded the machine (it
+    can only be late)."""
+    path = synthetic_file(tmp_path / "w.mcap", n=100, spacing_ns=1_000_000)  # 0.1 s
+    before = time.perf_counter()  # the schedule's anchor is later than this
+    published, _, _ = _play(ros, [path], rate=2.0)
+    log = np.array([m.log_time for m, _ in published]) / 1e9
+    wall = np.array([t for _, t in published])
+    assert len(published) == 110 and np.all(wall >= before + (log - log[0]) / 2.0)
 
 
 def test_selection_offset_duration_loop(ros, tmp_path):
