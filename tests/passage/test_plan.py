@@ -145,7 +145,7 @@ def test_superposition_places_each_group_at_its_offset_and_streams():
     assert passage.accumulator.peak_samples <= plan.groups[0].n_steps + 1
 
 
-@pytest.mark.parametrize("wagons", [2, 6, 20])
+@pytest.mark.parametrize("wagons", [2, 6, 20, 150])  # 150: the upper bound of train.wagons
 def test_cost_and_memory_scale_with_the_groups(wagons):
     sc = train(wagons, "vehicle.start_position_m=-20.0")
     plan = plan_of(sc)
