@@ -235,6 +235,8 @@ class PassagePlayer:
         workers = checked_workers(p("workers"))
         config = load_instruments(p("instruments_file") or None)
         check_site(scenario, config)
+        log.info("train passage: duration_s is not used; the passage plays from t = 0 until its last wheel "
+                 "has left the site's influence")
         if not p("instruments_file"):
             log.info("train passage: no instruments_file given: the default site, msgs_config/instruments.yaml")
         truth = truth_csv(truth_rows(scenario, config))
@@ -244,7 +246,7 @@ class PassagePlayer:
         settings = SinkSettings.from_parameters(p)
         if settings.rerun and settings.rerun != "off":
             log.info("rerun: a train passage runs its wagons in separate windows and has no one 3D scene; "
-                     "the view is off")
+                     "the view is off (`railsim view RECORDING.mcap -o F.rrd` draws the passage's site)")
         out = NodeOutputs(replace(settings, rerun="off"), _NodeTopics(messages, topic_map), node.create_publisher,
                           warn=log.warning)
         out.open_sinks(_Run(scenario), attachments={TRUTH_ATTACHMENT: (truth.encode(), "text/csv")})

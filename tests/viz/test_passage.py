@@ -21,7 +21,9 @@ from railsim_node.viz.rrd import rrd_entity_rows
 
 FLAT_WHEELS = {0: (0.1,), 6: (0.06,)}
 ALARMS_N = (150e3, 200e3)  # low enough that a round wheel's dynamic load in this run reaches one
-PASSAGE = ["--set", "train.layout=train", "--set", "train.wagons=3", "--set", "vehicle.speed_kmh=150",
+# --coupled: the one-window train, whose recording has the per-wheel topics the paper figures need and
+# no ground-truth table (the truth then comes from the scenario); a passage of its own is tested below.
+PASSAGE = ["--coupled", "--set", "train.layout=train", "--set", "train.wagons=3", "--set", "vehicle.speed_kmh=150",
            "--set", "solver.dt_s=2e-5", "--set", "solver.duration_s=1.02", "--set", "output.field_rate_hz=0",
            "--set", "output.rate_hz=2000",
            "--set", "train.wheels=[{index: 6, flats: [{length_m: 0.06, angle_deg: 40}]}]",
@@ -264,3 +266,21 @@ def test_the_plain_reader_gives_what_the_index_gives(passage_mcap):
     np.testing.assert_array_equal(got["index"]["/railsim/instruments/crib_2/strain"][1][:, 1],
                                   [m.vector.y for m in msgs])
     assert np.isfinite(got["index"]["/railsim/instruments/sleeper_4_acc/imu"][1]).all()
+
+
+def test_report_and_view_of_a_decomposed_passage_read_its_ground_truth(tmp_path):
+    """`railsim simulate` of a train writes its passage (no per-wheel topics, the ground truth in the
+    file): report and view read it, the truth from the file's table."""
+    root = Path(__file__).resolve().parents[2]
+    mcap = tmp_path / "p.mcap"
+    args = ["--set", "train.layout=train", "--set", "train.wagons=1", "--set", "vehicle.speed_kmh=150",
+            "--set", "solver.dt_s=2e-5", "--set", "wheel.flats=[]",
+            "--instruments", str(root / "msgs_config" / "instruments.yaml"),
+            "--instrument-set", "defaults.rate_hz=25000"]
+    assert main(["simulate", *args, "--mcap", str(mcap), "--progress", "off"]) == 0
+    data = load_passage(mcap, n_bins=500)
+    assert data.truth_source == "ground_truth" and [t.wheel for t in data.truth] == [0, 1, 2, 3]
+    assert main(["report", str(mcap), "-o", str(tmp_path / "rep")]) == 0
+    assert (tmp_path / "rep" / "train_report.png").stat().st_size > 20_000
+    assert main(["view", str(mcap), "-o", str(tmp_path / "p.rrd")]) == 0
+    verify(tmp_path / "p.rrd")
