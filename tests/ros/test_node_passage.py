@@ -174,7 +174,7 @@ def test_workers_out_of_range_is_one_line(node_processes, site, value, words):
 def test_reset_and_step_are_refused_and_the_default_site_is_said(probe, node_processes):
     # dt 1e-5: the default site's 50 kHz needs a probe rate it divides
     node = node_processes({"scenario_set": "'" + "; ".join(_train_sets(1)) + "'", **dict(PHYSICAL, dt_s=1e-5),
-                           "start_paused": True})
+                           "start_paused": True, "record_path": "''"})  # '': no recording into recordings/
     assert probe.wait_for_publishers(["/railsim/instruments/detector"]), node.log()
     for name in ("reset", "step"):
         answer = probe.trigger(name)
