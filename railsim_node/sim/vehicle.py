@@ -100,12 +100,11 @@ class _Builder:
         n = len(self.masses)
         m = np.diag(self.masses)
         k, c = np.zeros((n, n)), np.zeros((n, n))
-        for vec, kv, cv in self.springs:
-            a = np.zeros(n)
-            for dof, w in vec.items():
-                a[dof] = w
-            k += kv * np.outer(a, a)
-            c += cv * np.outer(a, a)
+        for vec, kv, cv in self.springs:  # a spring touches at most four DOFs: add its entries only
+            for i, wi in vec.items():
+                for j, wj in vec.items():
+                    k[i, j] += kv * (wi * wj)
+                    c[i, j] += cv * (wi * wj)
         gravity = np.array([mass * self.g if name.endswith(".z") else 0.0 for mass, name in zip(self.masses, self.names)])
         for dof, load in self.extra.items():
             gravity[dof] += load
