@@ -11,10 +11,12 @@ group's share of the site's probes: a linear state of the track stepped alongsid
 every wheel (`docs/validation.md`, "Decomposed passage versus the coupled train").
 
 Each group runs from its core's leading wheel `influence_m` before the site's first probe until
-its core's last wheel is `influence_m` past the last probe. With flats, `influence_m` is how far an
-impact's rail waves still reach the site (`impact_influence_length_m`, measured); round wheels
-need only the static decay, sqrt(2) exp(-beta x) (deflection, pad force; shear exp(-beta x)),
-beta = (k / (4 E I L_p))^(1/4) with k the sleeper's support stiffness (`influence_length_m`).
+its core's last wheel is `influence_m` past the last probe, a length of its own: a group with a
+flat among its simulated wheels (core or context) takes how far an impact's rail waves still
+reach the site (`impact_influence_length_m`, measured); a group of round wheels only the static
+decay, sqrt(2) exp(-beta x) (deflection, pad force; shear exp(-beta x)), beta = (k / (4 E I
+L_p))^(1/4) with k the sleeper's support stiffness (`influence_length_m`), so a long train's cost
+follows its flat wheels. A user's `influence_m` is one length for every group.
 A group's window is made long enough to hold the site over its whole run, and moves when the
 train's leading wheel passes a sleeper (`window_phase_m`), so its full-FE bays around the wheels
 are where the coupled train's are. Its time offset in the
@@ -75,11 +77,17 @@ def influence_length_m(sc: Scenario, tolerance: float = DEFAULT_TOLERANCE) -> fl
     return decay_length_m(sc) * math.log(math.sqrt(2.0) / tolerance)
 
 
-def impact_influence_length_m(sc: Scenario) -> float:
-    """The default influence length: the impacts' reach when a wheel of the train has a flat,
-    else the static decay's (`influence_length_m`)."""
+def wheels_influence_length_m(sc: Scenario, wheels: list[WheelParams]) -> float:
+    """The influence length of a simulation of these wheels: the impacts' reach if one of them has
+    a flat, else the static decay's (`influence_length_m`)."""
     static = influence_length_m(sc)
-    return max(static, IMPACT_INFLUENCE_M) if any(w.flats for w in wheel_params(sc)) else static
+    return max(static, IMPACT_INFLUENCE_M) if any(w.flats for w in wheels) else static
+
+
+def impact_influence_length_m(sc: Scenario) -> float:
+    """The longest default influence length of the train's groups: the impacts' reach when a
+    wheel of the train has a flat, else the static decay's."""
+    return wheels_influence_length_m(sc, wheel_params(sc))
 
 
 def site_extent_m(probes: tuple[Probe, ...], sleeper_spacing_m: float) -> tuple[float, float]:
@@ -94,7 +102,8 @@ def site_extent_m(probes: tuple[Probe, ...], sleeper_spacing_m: float) -> tuple[
 class WheelGroup:
     """One independently simulated group: its core's wheels (`wheels`, train numbering; offsets
     and static loads of those), where its simulation starts in the passage (`start_step`, its own
-    step 0), how long it runs, and what it simulates (core and context wagons)."""
+    step 0), how long it runs (its core's wheels `influence_m` before the site to `influence_m`
+    past it), and what it simulates (core and context wagons)."""
 
     index: int
     wheels: tuple[int, ...]
@@ -103,6 +112,7 @@ class WheelGroup:
     start_step: int
     n_steps: int
     scenario: Scenario  # the group's wagons (context ones too): start position, flats, phases and loads
+    influence_m: float  # the impacts' reach if a simulated wheel has a flat, else the static decay's
     simulated_wheels: tuple[int, ...] = ()  # train numbers of the scenario's wheels, in its order
     probe_wheels: tuple[int, ...] | None = None  # the core's wheels in the scenario (None: it has no context)
     window_phase_m: float = 0.0  # Simulation(window_phase_m=...): the train's window shifts and full bays
@@ -116,13 +126,18 @@ class WheelGroup:
 class PassagePlan:
     scenario: Scenario  # the whole train
     groups: tuple[WheelGroup, ...]
-    influence_m: float
     site_m: tuple[float, float]
     n_wheels: int
 
     @property
+    def influence_m(self) -> float:
+        """The longest of the groups' influence lengths."""
+        return max(g.influence_m for g in self.groups)
+
+    @property
     def end_step(self) -> int:
-        """The passage's last step: the last group has left the site's influence."""
+        """The passage's last step: every group has left the site's influence (the last group
+        need not be the last to leave: a round one behind a flat one has the shorter reach)."""
         return max(g.end_step for g in self.groups)
 
     @property
@@ -220,27 +235,30 @@ def plan_passage(sc: Scenario, probes: tuple[Probe, ...], probe_every: int = 1, 
     if sc.track.gap_sleepers:
         raise ParameterError("track.gap_sleepers: hanging sleepers make the track nonlinear, so a passage "
                              "cannot be superposed from groups; allowed: []")
-    influence = impact_influence_length_m(sc) if influence_m is None else float(influence_m)
-    if not 0.0 < influence <= MAX_INFLUENCE_M:
-        raise ParameterError(f"passage influence_m: {influence:.3g} m is outside the allowed range (0, {MAX_INFLUENCE_M:g}]")
+    if influence_m is not None and not 0.0 < influence_m <= MAX_INFLUENCE_M:
+        raise ParameterError(f"passage influence_m: {influence_m:.3g} m is outside the allowed range (0, {MAX_INFLUENCE_M:g}]")
     site = site_extent_m(probes, sc.track.sleeper_spacing_m)
-    window = _window_sleepers_for(sc, influence + site[1] - site[0])
     wheels = wheel_params(sc)
     groups = []
     for g, first_wagon in enumerate(range(0, n_wagons, wagons_per_group)):
         core = range(first_wagon, min(first_wagon + wagons_per_group, n_wagons))
         simulated = range(max(0, core[0] - context_wagons), min(n_wagons, core[-1] + 1 + context_wagons))
-        groups.append(_group(sc, g, core, simulated, wheels, site, influence, probe_every, window))
-    return PassagePlan(sc, tuple(groups), influence, site, len(wheels))
+        groups.append(_group(sc, g, core, simulated, wheels, site, influence_m, probe_every))
+    return PassagePlan(sc, tuple(groups), site, len(wheels))
 
 
 def _group(sc: Scenario, index: int, core: range, simulated: range, wheels: list[WheelParams],
-           site: tuple[float, float], influence: float, probe_every: int, window: int) -> WheelGroup:
-    """One group: the wagons `simulated` (train numbers), of which `core` are the group's own."""
+           site: tuple[float, float], influence_m: float | None, probe_every: int) -> WheelGroup:
+    """One group: the wagons `simulated` (train numbers), of which `core` are the group's own, run
+    over its influence length before and past the site (`influence_m`, else its wheels' own), in a
+    window that holds the site from there."""
     dt, speed, x0 = sc.solver.dt_s, sc.vehicle.speed_m_s, sc.vehicle.start_position_m
     per_wagon, wagon_m = WAGON_WHEELS, sc.train.wagon_length_m
     sim_wheels = range(simulated[0] * per_wagon, (simulated[-1] + 1) * per_wagon)
     own = range((core[0] - simulated[0]) * per_wagon, (core[-1] + 1 - simulated[0]) * per_wagon)
+    influence = (wheels_influence_length_m(sc, [wheels[i] for i in sim_wheels]) if influence_m is None
+                 else float(influence_m))
+    window = _window_sleepers_for(sc, influence + site[1] - site[0])
     first_m = -simulated[0] * wagon_m
     probe = dataclasses.replace(sc, train=dataclasses.replace(sc.train, layout="train", wagons=len(simulated),
                                                               wheels=(), payloads=(), loads=None))
@@ -253,7 +271,7 @@ def _group(sc: Scenario, index: int, core: range, simulated: range, wheels: list
     core_wheels = tuple(sim_wheels[j] for j in own)
     probe_wheels = tuple(own) if len(own) < len(sim_wheels) else None  # None: the whole track state
     return WheelGroup(index, core_wheels, offsets[list(own)], build_vehicle(scenario).static_wheel_loads_n()[list(own)],
-                      start, end - start, scenario, tuple(sim_wheels), probe_wheels,
+                      start, end - start, scenario, influence, tuple(sim_wheels), probe_wheels,
                       _window_phase_m(-first_m, sc.track.sleeper_spacing_m))
 
 

@@ -9,9 +9,10 @@ the sum of each group's, where each group's simulation includes its own static l
 the static equilibrium of its own wheels, and the probes read displacements from the unloaded
 track, as in the coupled model). The sum is formed on the passage's sample grid (group sample j
 is passage sample j + start_step / probe_every) and streamed: groups come back in train order,
-and once group g has been added no later group reaches back before group g + 1's start, so
-everything before it is final. The instrument chain (filters, noise, detector) runs once on the
-summed probes, as it would on the coupled model's.
+and once group g has been added everything before the earliest start of the groups after it is
+final (`_earliest_starts`; with influence lengths of their own, groups need not start in train
+order). The instrument chain (filters, noise, detector) runs once on the summed probes, as it
+would on the coupled model's.
 """
 
 from __future__ import annotations
@@ -168,12 +169,11 @@ class Passage:
         iset = self.instrument_set = InstrumentSet(self.config, self._view)
         every = self.config.probe_every
         acc = self.accumulator = _Accumulator(len(self.probes), every * self._view.dt_s)
-        groups = self.plan.groups
-        for g, result in zip(groups, map(run_group, self.tasks())):
-            before = acc.take(g.start_step // every)  # final: only the train's head before the first group
+        earliest = _earliest_starts(self.plan)
+        for g, result in zip(self.plan.groups, map(run_group, self.tasks())):
+            before = acc.take(earliest[g.index] // every)  # final: only the train's head before the first group
             acc.add(g.start_step // every + 1, result.probe_values)
-            following = groups[g.index + 1].start_step if g.index + 1 < len(groups) else self.plan.end_step
-            after = acc.take(following // every)
+            after = acc.take(earliest[g.index + 1] // every)
             block = ProbeBlock(np.concatenate([before.probe_time_s, after.probe_time_s]),
                                np.concatenate([before.probe_values, after.probe_values]))
             yield block, iset.process(block), result
@@ -193,9 +193,20 @@ class Passage:
                              self.instrument_set.summary()["wheels"], core, groups)
 
 
+def _earliest_starts(plan: PassagePlan) -> list[int]:
+    """Per group g, the earliest start of groups g, g + 1, ... (and the passage's end after the
+    last): once the groups before g are in, the passage is final up to it. Not simply group g's
+    start: a group's start depends on its influence length, so a flat group (40 m) starts before
+    the round ones (6.1 m) up to two wagons ahead of it."""
+    earliest = [plan.end_step]
+    for g in reversed(plan.groups):
+        earliest.append(min(earliest[-1], g.start_step))
+    return earliest[::-1]
+
+
 def _group_record(g: WheelGroup, result: GroupResult) -> dict:
     return {"group": g.index, "wheels": list(g.wheels), "simulated_wheels": list(g.simulated_wheels),
-            "start_step": g.start_step, "steps": result.steps, "dofs": result.dofs,
+            "start_step": g.start_step, "influence_m": g.influence_m, "steps": result.steps, "dofs": result.dofs,
             "wall_time_s": result.wall_time_s, "cpu_time_s": result.cpu_time_s}
 
 

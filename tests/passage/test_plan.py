@@ -130,19 +130,41 @@ def _constant_groups(plan, n_probes):
     return fake_map
 
 
-def test_superposition_places_each_group_at_its_offset_and_streams():
-    sc = train(5, "vehicle.start_position_m=-20.0")
+def _superposed(sc):
+    """The plan of sc and its passage over constant stand-in groups; the passage's sample grid
+    and sum checked against each group's run (every sample once, in order, each group's at its
+    offset)."""
     plan = plan_of(sc)
     passage = Passage(plan, CONFIG)
     n_probes = len(passage.probes)
+    blocks = [block.probe_time_s for block, _, _ in passage.stream(map=_constant_groups(plan, n_probes))]
     result = passage.run(map=_constant_groups(plan, n_probes))
     n = np.arange(1, plan.end_step + 1)
+    assert np.array_equal(np.concatenate(blocks), n * sc.solver.dt_s)  # the streamed blocks, in order
     assert np.array_equal(result.probe_time_s, n * sc.solver.dt_s)
     expected = sum(np.where((n > g.start_step) & (n <= g.end_step), g.index + 1.0, 0.0) for g in plan.groups)
     assert np.array_equal(result.probe_values[:, 0], expected)
     assert np.array_equal(result.probe_values, np.repeat(result.probe_values[:, :1], n_probes, axis=1))
+    return plan, passage
+
+
+def test_superposition_places_each_group_at_its_offset_and_streams():
+    plan, passage = _superposed(train(5, "vehicle.start_position_m=-20.0"))
     # Flat memory: the buffer never holds more than about one group's run, whatever the train's length.
     assert passage.accumulator.peak_samples <= plan.groups[0].n_steps + 1
+
+
+def test_groups_starting_out_of_train_order_are_merged_exactly():
+    """Flats on the last wagon of five: its group and the one holding it as context (40 m) start
+    before the round groups ahead of them (6.1 m), so the passage is final only up to the
+    earliest start of the groups still to come, not up to the next group's."""
+    sc = train(5, "vehicle.start_position_m=-20.0", f"train.wheels=[{{index: 17, flats: [{FLAT}]}}]")
+    plan, passage = _superposed(sc)
+    starts = [g.start_step for g in plan.groups]
+    assert starts[3] < starts[1] < starts[2] and starts[4] < starts[2]
+    assert plan.end_step == plan.groups[-1].end_step > plan.groups[2].end_step
+    # Memory: at most the flat groups' run and the round groups started ahead of them.
+    assert passage.accumulator.peak_samples <= plan.end_step - starts[3] + 1
 
 
 @pytest.mark.parametrize("wagons", [2, 6, 20, 150])  # 150: the upper bound of train.wagons
@@ -190,6 +212,32 @@ def test_each_group_holds_its_neighbours_as_context():
     # With or without context, a core's run is the same: its wheels over the site.
     assert [g.start_step for g in alone.groups] == [g.start_step for g in plan.groups]
     assert [g.n_steps for g in alone.groups] == [g.n_steps for g in plan.groups]
+
+
+def test_only_groups_simulating_a_flat_take_the_impacts_influence_length():
+    """A flat on wagon 0 of four: wagon 0's group and wagon 1's (wagon 0 its context) run over
+    the impacts' reach in a window sized for it; wagons 2 and 3, round with round context, over
+    the static decay in the scenario's own window, which holds the site from there."""
+    from railsim_node.passage.plan import IMPACT_INFLUENCE_M
+    sc = train(4, "vehicle.start_position_m=-60.0", f"train.wheels=[{{index: 1, flats: [{FLAT}]}}]")
+    plan = plan_of(sc)
+    static = influence_length_m(sc)
+    assert [g.influence_m for g in plan.groups] == [IMPACT_INFLUENCE_M] * 2 + [pytest.approx(static)] * 2
+    assert plan.influence_m == IMPACT_INFLUENCE_M
+    lo, hi = plan.site_m
+    v, dt, x0 = sc.vehicle.speed_m_s, sc.solver.dt_s, sc.vehicle.start_position_m
+    for g in plan.groups:
+        lead = x0 + g.wheel_offset_m[0] + v * g.start_step * dt
+        last = x0 + g.wheel_offset_m[-1] + v * g.end_step * dt
+        assert lo - g.influence_m - v * dt <= lead <= lo - g.influence_m
+        assert hi + g.influence_m <= last <= hi + g.influence_m + v * dt
+        reach = (g.scenario.track.window_sleepers // 2) * sc.track.sleeper_spacing_m
+        assert reach >= g.influence_m + hi - lo
+    assert [g.scenario.track.window_sleepers for g in plan.groups[2:]] == [sc.track.window_sleepers] * 2
+    assert plan.groups[0].scenario.track.window_sleepers > sc.track.window_sleepers
+    assert plan.groups[3].n_steps < plan.groups[0].n_steps / 3
+    # A user's influence_m is one length for the whole train.
+    assert {g.influence_m for g in plan_of(sc, influence_m=12.0).groups} == {12.0}
 
 
 def test_the_influence_length_covers_impacts_and_the_window_holds_the_site():
