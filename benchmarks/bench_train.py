@@ -4,6 +4,7 @@
     .venv/bin/python benchmarks/bench_train.py --wagons 10      # one train length (or several)
     .venv/bin/python benchmarks/bench_train.py --quick          # 2 wagons, to try it out
     .venv/bin/python benchmarks/bench_train.py --memory         # peak memory at 10, 60, 150 wagons, coarse dt
+    .venv/bin/python benchmarks/bench_train.py --wagons 10 --estimate 60   # and 60 wagons' cost from 10's groups
 
 The case: `railsim simulate --set train.layout=train --set train.wagons=N` with 10 flat wheels per
 240 drawn by seed (`train.wheel_flats`, share 10/240, the default length distribution), 100 km/h,
@@ -18,7 +19,14 @@ the default instrument site (msgs_config/instruments.yaml), dt 1e-5, `--workers 
   loaded machine more than its CPU time);
 - the command's own CPU time (sampled with the memory), the rest being the workers';
 - peak memory: the largest sum of the resident sizes of the command and its workers, sampled
-  every 0.2 s (target < 2 GiB).
+  every 0.2 s (target < 2 GiB);
+- the groups by kind: "flat" (a simulated wheel has a flat: the impacts' influence length) and
+  "round" (the static decay's), their count, steps and CPU (each group's own, in its worker).
+
+`--estimate N` ESTIMATES (does not run) the N-wagon passage of the same case from the last
+measured run: its plan (cheap) gives each group's kind and steps, each costs the measured CPU per
+step of its kind, and the rest of the CPU (start-up, the command's own work) is scaled by the
+passage's simulated time; the wall ratio on two idle cores is then passage / (CPU / 2).
 
 `--memory` runs 10, 60 and 150 wagons at dt 1e-4 with round wheels and 10 kHz instruments (a
 passage's memory depends on the probe rate and the train's length, not on the physics' accuracy),
@@ -39,17 +47,27 @@ from pathlib import Path
 
 import psutil
 
+from railsim_node.instruments import load_instruments
+from railsim_node.instruments.instrument_set import probes_for
+from railsim_node.passage import plan_passage
+from railsim_node.passage.plan import IMPACT_INFLUENCE_M
+from railsim_node.sim import load_scenario
+
 REPO = Path(__file__).resolve().parents[1]
 RAILSIM = Path(sys.executable).with_name("railsim")
+INSTRUMENTS = REPO / "msgs_config" / "instruments.yaml"
 FLAT_SHARE = 10 / 240
 
 
-def case_args(wagons: int, dt_s: float, workers: int, flats: bool, rate_hz: float | None) -> list[str]:
+def case_sets(wagons: int, dt_s: float, flats: bool) -> list[str]:
     sets = ["train.layout=train", f"train.wagons={wagons}", f"solver.dt_s={dt_s:g}", "vehicle.speed_kmh=100"]
     sets.append(f"train.wheel_flats={{seed: 13, share_flat: {FLAT_SHARE!r}}}" if flats else "wheel.flats=[]")
-    args = [str(RAILSIM), "simulate", "--instruments", str(REPO / "msgs_config" / "instruments.yaml"),
-            "--workers", str(workers), "--progress", "off"]
-    for s in sets:
+    return sets
+
+
+def case_args(wagons: int, dt_s: float, workers: int, flats: bool, rate_hz: float | None) -> list[str]:
+    args = [str(RAILSIM), "simulate", "--instruments", str(INSTRUMENTS), "--workers", str(workers), "--progress", "off"]
+    for s in case_sets(wagons, dt_s, flats):
         args += ["--set", s]
     if rate_hz:
         args += ["--instrument-set", f"defaults.rate_hz={rate_hz:g}"]
@@ -111,7 +129,42 @@ def run_case(wagons: int, dt_s: float, workers: int, flats: bool, rate_hz: float
             "passage_s": s["sim_time_s"], "wall_s": wall, "ratio": s["sim_time_s"] / wall, "cpu_s": cpu,
             "cpu_per_wheel_s": cpu / s["n_wheels"], "core_s": s["group_wall_time_s"], "main_cpu_s": memory.main_cpu_s,
             "steps_per_group": sum(g["steps"] for g in s["groups"]) / s["n_groups"],
-            "peak_memory_mib": memory.peak_bytes / 2**20, "where": s["where"]}
+            "peak_memory_mib": memory.peak_bytes / 2**20, "where": s["where"], "kinds": group_kinds(s["groups"])}
+
+
+def kind(influence_m: float) -> str:
+    return "flat" if influence_m >= IMPACT_INFLUENCE_M else "round"
+
+
+def group_kinds(groups: list[dict]) -> dict:
+    """Per kind of group: how many, their steps and their CPU (each in the worker that ran it)."""
+    out = {}
+    for g in groups:
+        k = out.setdefault(kind(g["influence_m"]), {"groups": 0, "steps": 0, "cpu_s": 0.0})
+        k["groups"] += 1
+        k["steps"] += g["steps"]
+        k["cpu_s"] += g["cpu_time_s"]
+    for k in out.values():
+        k["cpu_us_per_step"] = 1e6 * k["cpu_s"] / k["steps"]
+    return out
+
+
+def estimate(measured: dict, wagons: int, dt_s: float) -> dict:
+    """An ESTIMATE of the N-wagon passage's CPU from the measured run's per-step CPU by kind."""
+    sc = load_scenario(None, case_sets(wagons, dt_s, flats=True))
+    config = load_instruments(str(INSTRUMENTS))
+    plan = plan_passage(sc, probes_for(config, sc), config.probe_every)
+    kinds = {}
+    for g in plan.groups:
+        k = kinds.setdefault(kind(g.influence_m), {"groups": 0, "steps": 0})
+        k["groups"] += 1
+        k["steps"] += g.n_steps
+    groups_cpu = sum(k["steps"] * measured["kinds"][name]["cpu_us_per_step"] * 1e-6 for name, k in kinds.items())
+    rest = measured["cpu_s"] - sum(k["cpu_s"] for k in measured["kinds"].values())
+    passage_s = plan.end_step * dt_s
+    cpu = groups_cpu + rest * passage_s / measured["passage_s"]
+    return {"wagons": wagons, "wheels": plan.n_wheels, "kinds": kinds, "passage_s": passage_s, "cpu_s": cpu,
+            "cpu_per_wheel_s": cpu / plan.n_wheels, "ratio_two_idle_cores": passage_s / (cpu / 2)}
 
 
 def report(r: dict) -> None:
@@ -124,7 +177,18 @@ def report(r: dict) -> None:
           f"the groups' stepping took {r['core_s']:.1f} s of wall time in the workers")
     print(f"     of the CPU: {r['main_cpu_s']:.1f} s in the command's own process (planning, the instruments on the "
           f"summed probes, the detector, the outputs), the rest in the workers (start-up and the groups)")
-    print(f"     peak memory {r['peak_memory_mib']:.0f} MiB (sum of processes; target < 2048)", flush=True)
+    print(f"     peak memory {r['peak_memory_mib']:.0f} MiB (sum of processes; target < 2048)")
+    for name, k in sorted(r["kinds"].items()):
+        print(f"     {name} groups: {k['groups']} x {k['steps'] / k['groups']:.0f} steps, CPU {k['cpu_s']:.1f} s "
+              f"({k['cpu_s'] / k['groups']:.1f} s a group, {k['cpu_us_per_step']:.0f} us a step)", flush=True)
+
+
+def report_estimate(e: dict) -> None:
+    kinds = ", ".join(f"{k['groups']} {name} groups of {k['steps'] / k['groups']:.0f} steps"
+                      for name, k in sorted(e["kinds"].items()))
+    print(f"ESTIMATE (not run) {e['wagons']} wagons ({e['wheels']} wheels; {kinds}): passage {e['passage_s']:.2f} s, "
+          f"CPU {e['cpu_s']:.0f} s = {e['cpu_per_wheel_s']:.2f} s per wheel; on two idle cores a ratio of about "
+          f"{e['ratio_two_idle_cores']:.3f}", flush=True)
 
 
 def main() -> None:
@@ -134,6 +198,8 @@ def main() -> None:
     ap.add_argument("--memory", action="store_true", help="peak memory at 10, 60, 150 wagons, dt 1e-4")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--dt", type=float, default=1e-5)
+    ap.add_argument("--estimate", type=int, nargs="*", default=[],
+                    help="train lengths whose cost to estimate from the last measured run (not run)")
     a = ap.parse_args()
     if a.memory:
         results = [run_case(n, 1e-4, a.workers, flats=False, rate_hz=10000.0) for n in (10, 60, 150)]
@@ -146,7 +212,10 @@ def main() -> None:
         lo, hi = results[0], results[-1]
         print(f"CPU per wheel, {hi['wagons']} / {lo['wagons']} wagons: {hi['cpu_per_wheel_s'] / lo['cpu_per_wheel_s']:.3f} "
               f"(target within 10 %); peak memory {hi['peak_memory_mib'] / lo['peak_memory_mib']:.2f} x")
-    print(json.dumps(results))
+    estimates = [estimate(results[-1], n, a.dt) for n in a.estimate] if not a.memory else []
+    for e in estimates:
+        report_estimate(e)
+    print(json.dumps({"measured": results, "estimated": estimates}))
 
 
 if __name__ == "__main__":

@@ -1,14 +1,18 @@
 """The decomposed passage (railsim_node.passage) against the coupled train (one window).
 
     .venv/bin/python benchmarks/validation/passage_check.py [--wagons 3 1] [--friction 0.0 0.3] [--workers 2]
+    .venv/bin/python benchmarks/validation/passage_check.py --wagons 4 --friction 0 --flats first-wagon
 
 Trains of 1, 3 (and, if asked, 10) wagons at 100 km/h, dt 1e-5, over the default instrument site,
 with 60 mm sharp flats on several wheels, among them the last wheel of wagon 0 and the first of
 wagon 1 (neighbouring bogies of two coupled wagons, 3.42 m apart), each timed to hit inside the
-site. The coupled model starts 3.5 m (more than a flat's revolution) before the first group, whose
-core's leading wheel enters one influence length L before the site, and runs to the passage's
-end; both models get a window that reaches L + 3.5 m + the site's length ahead of and behind the
-wheels. Criteria (issue 13): each wheel's detector peak within 1 %, each instrument channel within
+site (`--flats several`); `--flats first-wagon` puts them on wheels 1 and 3 of wagon 0 only, so
+the wagons beyond its context are round groups, run over the static decay's influence length
+(6.1 m) while the groups holding a flat run over the impacts' (40 m). The coupled model starts
+3.5 m (more than a flat's revolution) before the first group, whose core's leading wheel enters
+the impacts' influence length L before the site, and runs to the passage's end; both models get
+a window that reaches L + 3.5 m + the site's length ahead of and behind the wheels (the round
+groups too: the scenario's window suffices for them). Criteria (issue 13): each wheel's detector peak within 1 %, each instrument channel within
 1 % of its coupled peak (largest difference over the passage).
 
 Friction 0 (rigid rolling) is the primary case. With friction (Tab. 1: 0.3) each impact slips the
@@ -52,8 +56,14 @@ CRIB_CENTRES = (1.5, 2.5, 3.5, 4.5)  # mid-crib 1..4, in sleeper spacings
 FLAT = "{length_m: 0.06, angle_deg: 0.0, shape: sharp, depth_m: 0.0}"
 
 
-def flat_wheels(wagons: int) -> list[int]:
-    """Wheels with a flat: wheel 1, the pair across the first coupling (3, 4), and one per later wagon."""
+FLAT_LAYOUTS = ("several", "first-wagon")
+
+
+def flat_wheels(wagons: int, layout: str = "several") -> list[int]:
+    """Wheels with a flat. several: wheel 1, the pair across the first coupling (3, 4), and one
+    per later wagon; first-wagon: wheels 1 and 3 (wagon 0's second and last axle) only."""
+    if layout == "first-wagon":
+        return [1, 3]
     wheels = [1] if wagons == 1 else [1, 3, 4]
     return wheels + [4 * k + 2 for k in range(2, wagons)]
 
@@ -62,7 +72,8 @@ def window_for(reach_m: float, spacing_m: float) -> int:
     return 2 * math.ceil(reach_m / spacing_m) + 1
 
 
-def scenario(wagons: int, friction: float, influence_m: float | None = None, window_reach_m: float | None = None):
+def scenario(wagons: int, friction: float, influence_m: float | None = None, window_reach_m: float | None = None,
+             flats: str = "several"):
     """The train, its instrument configuration and L (the default for a train with flats if None)."""
     common = ["train.layout=train", f"train.wagons={wagons}", "solver.dt_s=1e-5", f"vehicle.speed_kmh={SPEED_KMH}",
               f"contact.friction_coefficient={friction}"]
@@ -76,7 +87,7 @@ def scenario(wagons: int, friction: float, influence_m: float | None = None, win
     offsets = build_vehicle(probe).wheel_offset_m
     speed = SPEED_KMH / 3.6
     entries = []
-    for j, w in enumerate(flat_wheels(wagons)):
+    for j, w in enumerate(flat_wheels(wagons, flats)):
         x_hit = CRIB_CENTRES[j % len(CRIB_CENTRES)] * probe.track.sleeper_spacing_m
         t_hit = (x_hit - x0 - offsets[w]) / speed
         entries.append(f"{{index: {w}, flats: [{FLAT}], first_flat_contact_time_s: {t_hit:.6f}}}")
@@ -145,20 +156,25 @@ def run_both(plan, sc, cfg, phases: str, workers: int):
 
 
 def check(wagons: int, friction: float, influence_m: float | None = None, window_reach_m: float | None = None,
-          phases: str = "rigid", context_wagons: int = 1, workers: int = 1) -> tuple[dict, object, object]:
-    sc, cfg, length = scenario(wagons, friction, influence_m, window_reach_m)
-    plan = plan_passage(sc, probes_for(cfg, sc), cfg.probe_every, influence_m=length, context_wagons=context_wagons)
+          phases: str = "rigid", context_wagons: int = 1, workers: int = 1,
+          flats: str = "several") -> tuple[dict, object, object]:
+    """One comparison; `influence_m` (the study) is every group's L, else each group takes its own
+    (the impacts' if it simulates a flat, the static decay's if not)."""
+    sc, cfg, _ = scenario(wagons, friction, influence_m, window_reach_m, flats)
+    plan = plan_passage(sc, probes_for(cfg, sc), cfg.probe_every, influence_m=influence_m,
+                        context_wagons=context_wagons)
     passage, cpu_passage, coupled, cpu_coupled = run_both(plan, sc, cfg, phases, workers)
     c = compare(passage, coupled)
     worst_signal = max(c["signals"].items(), key=lambda kv: kv[1]["relative"])
     measured = [w for w in c["wheels"] if w["relative"] is not None]
     worst_wheel = max(measured, key=lambda w: abs(w["relative"]))
-    out = {"wagons": wagons, "friction": friction, "phases": phases, "context_wagons": context_wagons,
-           "window_sleepers": sc.track.window_sleepers, "flat_wheels": flat_wheels(wagons),
+    out = {"wagons": wagons, "flats": flats, "friction": friction, "phases": phases, "context_wagons": context_wagons,
+           "window_sleepers": sc.track.window_sleepers, "flat_wheels": flat_wheels(wagons, flats),
            "influence_m": plan.influence_m, "groups": group_cost(passage), "coupled": group_cost(coupled)[0],
            "cpu_s": {"passage": cpu_passage, "coupled": cpu_coupled},
            "worst_signal": {"name": worst_signal[0], **worst_signal[1]}, "worst_wheel": worst_wheel, **c}
-    print(f"{wagons} wagons, friction {friction} ({phases} phases), context {context_wagons}, L {plan.influence_m:.2f} m, "
+    print(f"{wagons} wagons, flats {flats}, friction {friction} ({phases} phases), context {context_wagons}, "
+          f"L {'/'.join(f'{g.influence_m:.1f}' for g in plan.groups)} m, "
           f"window {sc.track.window_sleepers}: worst signal {worst_signal[0]} {100 * worst_signal[1]['relative']:.3f} % "
           f"of peak at {worst_signal[1]['at_s']:.5f} s; worst wheel {worst_wheel['wheel']} "
           f"{100 * worst_wheel['relative']:+.3f} %; CPU passage {cpu_passage:.0f} s, coupled {cpu_coupled:.0f} s",
@@ -168,7 +184,10 @@ def check(wagons: int, friction: float, influence_m: float | None = None, window
 
 def label(out: dict) -> str:
     phase = f" {out['phases']}" if out["friction"] else ""
-    return f"{out['wagons']}w mu {out['friction']:g}{phase}\nL {out['influence_m']:.1f} m ctx {out['context_wagons']}"
+    flats = " flats on wagon 0" if out.get("flats") == "first-wagon" else ""
+    return (f"{out['wagons']}w{flats} mu {out['friction']:g}{phase}\n"
+            f"L {'/'.join(f'{g:.1f}' for g in sorted({x['influence_m'] for x in out['groups']}))} m "
+            f"ctx {out['context_wagons']}")
 
 
 def plot(cases: dict, name: str) -> None:
@@ -230,6 +249,7 @@ def main() -> None:
     ap.add_argument("--phases", nargs="+", default=["coupled", "rigid"], choices=["coupled", "rigid"],
                     help="wheel phases at a group's start when friction > 0")
     ap.add_argument("--context", type=int, nargs="+", default=[1], help="context wagons on each side")
+    ap.add_argument("--flats", default="several", choices=FLAT_LAYOUTS, help="which wheels have a flat")
     ap.add_argument("--influence", type=float, nargs="*", default=[], help="influence lengths to study, m")
     ap.add_argument("--study-wagons", type=int, nargs="+", default=[1], help="trains of the influence study")
     ap.add_argument("--output", default="passage_check", help="name of the .json and .png in docs/figures")
@@ -243,7 +263,8 @@ def main() -> None:
             for phases in (args.phases if friction else ["rigid"]):
                 for context in args.context:
                     cases[f"{wagons}_wagons_friction_{friction}_{phases}_context_{context}"] = check(
-                        wagons, friction, phases=phases, context_wagons=context, workers=args.workers)
+                        wagons, friction, phases=phases, context_wagons=context, workers=args.workers,
+                        flats=args.flats)
     study_reach = max(args.influence, default=0.0) + LEAD_M + 3.0
     for wagons in args.study_wagons:
         for length in args.influence:

@@ -81,7 +81,8 @@ def group_wheels(plan, result) -> list[dict]:
 def group_record(plan, result) -> dict:
     g = plan.groups[result.group]
     return {"group": g.index, "wheels": [g.wheels[0], g.wheels[-1]], "start_step": g.start_step,
-            "steps": result.steps, "dofs": result.dofs, "wall_time_s": result.wall_time_s}
+            "influence_m": g.influence_m, "steps": result.steps, "dofs": result.dofs,
+            "wall_time_s": result.wall_time_s, "cpu_time_s": result.cpu_time_s}
 
 
 class PassageRun:

@@ -25,7 +25,8 @@ WAGON_OFFSETS_M = (0.0, -1.85, -8.65, -10.5)
 
 def train(wagons: int, lead_m: float, flats: dict[int, float], friction: float = 0.0, influence_m=None):
     """The train (flat wheel -> where it hits) whose core starts lead_m before the plan's first
-    group, and its plan; a window that reaches the site from L + lead_m away."""
+    group, and its plan (each group's own L unless influence_m); a window that reaches the site
+    from L + lead_m away (L: the impacts')."""
     base = load_scenario(None, ["train.layout=train", f"train.wagons={wagons}"])
     probes = probes_for(CONFIG, base)
     lo, hi = site_extent_m(probes, base.track.sleeper_spacing_m)
@@ -39,7 +40,7 @@ def train(wagons: int, lead_m: float, flats: dict[int, float], friction: float =
         "train.layout=train", f"train.wagons={wagons}", "solver.dt_s=1e-5", "wheel.flats=[]",
         f"contact.friction_coefficient={friction}", f"track.window_sleepers={window}",
         f"vehicle.start_position_m={x0}", f"train.wheels=[{wheels}]"])
-    return sc, plan_passage(sc, probes, CONFIG.probe_every, influence_m=length)
+    return sc, plan_passage(sc, probes, CONFIG.probe_every, influence_m=influence_m)
 
 
 def both(sc, plan):
@@ -86,6 +87,20 @@ def test_two_wagons_with_flats_across_the_coupling_meet_the_criteria():
     sc, plan = train(2, 3.5, {3: CRIB_M[1], 4: CRIB_M[2]})
     assert [g.simulated_wheels for g in plan.groups] == [tuple(range(8))] * 2
     passage, coupled = both(sc, plan)
+    assert_within_one_percent(passage, coupled)
+
+
+@pytest.mark.slow
+def test_round_groups_beyond_the_flats_context_meet_the_criteria():
+    """Flats on wagon 0 only (wheels 1 and 3): wagons 0 and 1 (wagon 0 its context) run over the
+    impacts' reach, wagon 2 (round, round context) over the static decay's, a run a quarter as
+    long that starts later relative to its wheels; the merged passage still meets the criteria."""
+    from railsim_node.passage.plan import IMPACT_INFLUENCE_M
+    sc, plan = train(3, 3.5, {1: CRIB_M[0], 3: CRIB_M[1]})  # passage_check.py --flats first-wagon
+    assert [g.influence_m for g in plan.groups] == [IMPACT_INFLUENCE_M] * 2 + [pytest.approx(6.1, abs=0.05)]
+    assert plan.groups[2].n_steps < plan.groups[1].n_steps / 3
+    passage, coupled = both(sc, plan)
+    assert passage.probe_time_s.size == coupled.probe_time_s.size == plan.end_step
     assert_within_one_percent(passage, coupled)
 
 

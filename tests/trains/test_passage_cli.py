@@ -51,9 +51,9 @@ def _run(tmp_path: Path, name: str, *extra) -> tuple[Path, Path]:
 
 
 def _without_wall_times(summary: dict) -> dict:
-    """The summary less what depends on the machine (wall-clock times, where the groups ran)."""
+    """The summary less what depends on the machine (wall-clock and CPU times, where the groups ran)."""
     out = {k: v for k, v in summary.items() if k not in ("wall_time_s", "real_time_factor", "group_wall_time_s", "where")}
-    out["groups"] = [{k: v for k, v in g.items() if k != "wall_time_s"} for g in summary["groups"]]
+    out["groups"] = [{k: v for k, v in g.items() if k not in ("wall_time_s", "cpu_time_s")} for g in summary["groups"]]
     return out
 
 
