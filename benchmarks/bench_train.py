@@ -5,6 +5,7 @@
     .venv/bin/python benchmarks/bench_train.py --quick          # 2 wagons, to try it out
     .venv/bin/python benchmarks/bench_train.py --memory         # peak memory at 10, 60, 150 wagons, coarse dt
     .venv/bin/python benchmarks/bench_train.py --wagons 10 --estimate 60   # and 60 wagons' cost from 10's groups
+    .venv/bin/python benchmarks/bench_train.py --profile        # where a flat group's step goes (in-process)
 
 The case: `railsim simulate --set train.layout=train --set train.wagons=N` with 10 flat wheels per
 240 drawn by seed (`train.wheel_flats`, share 10/240, the default length distribution), 100 km/h,
@@ -28,6 +29,13 @@ measured run: its plan (cheap) gives each group's kind and steps, each costs the
 step of its kind, and the rest of the CPU (start-up, the command's own work) is scaled by the
 passage's simulated time; the wall ratio on two idle cores is then passage / (CPU / 2).
 
+`--profile` takes the 10-wagon case's first group whose core has a flat and times its first
+steps (CPU of this process, best of `--rounds` interleaved rounds) as planned and with one thing
+changed at a time: the force replay off (the probes read the whole track), the scenario's own
+window instead of the one sized for the impacts' reach, the flats removed (a round group of the
+same wagons), and both the window and the replay as a round group gets them; with the time to
+build the simulation (factorisation, columns) and Newton's iterations a step.
+
 `--memory` runs 10, 60 and 150 wagons at dt 1e-4 with round wheels and 10 kHz instruments (a
 passage's memory depends on the probe rate and the train's length, not on the physics' accuracy),
 so that the 150-wagon upper bound of train.wagons takes minutes, not hours.
@@ -36,6 +44,7 @@ so that the 150-wagon upper bound of train.wagons takes minutes, not hours.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import resource
 import subprocess
@@ -43,6 +52,7 @@ import sys
 import tempfile
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import psutil
@@ -51,7 +61,8 @@ from railsim_node.instruments import load_instruments
 from railsim_node.instruments.instrument_set import probes_for
 from railsim_node.passage import plan_passage
 from railsim_node.passage.plan import IMPACT_INFLUENCE_M
-from railsim_node.sim import load_scenario
+from railsim_node.sim import Simulation, load_scenario
+from railsim_node.sim.simulation import wheel_params
 
 REPO = Path(__file__).resolve().parents[1]
 RAILSIM = Path(sys.executable).with_name("railsim")
@@ -191,6 +202,52 @@ def report_estimate(e: dict) -> None:
           f"{e['ratio_two_idle_cores']:.3f}", flush=True)
 
 
+def profile_variants(wagons: int = 10, dt_s: float = 1e-5) -> tuple[object, dict]:
+    """The first group with a flat in its core, and the variants of it to time."""
+    sc = load_scenario(None, case_sets(wagons, dt_s, flats=True))
+    config = load_instruments(str(INSTRUMENTS))
+    probes = probes_for(config, sc)
+    plan = plan_passage(sc, probes, config.probe_every)
+    flat = {i for i, w in enumerate(wheel_params(sc)) if w.flats}
+    g = next(g for g in plan.groups if flat & set(g.wheels))
+    small = dataclasses.replace(g.scenario, track=dataclasses.replace(g.scenario.track,
+                                                                      window_sleepers=sc.track.window_sleepers))
+    round_sc = dataclasses.replace(g.scenario, train=dataclasses.replace(
+        g.scenario.train, wheels=tuple(dataclasses.replace(w, flats=()) for w in g.scenario.train.wheels)))
+    round_small = dataclasses.replace(round_sc, track=small.track)
+    base = {"probes": probes, "probe_every": config.probe_every, "probe_wheels": g.probe_wheels,
+            "window_phase_m": g.window_phase_m}
+    variants = {"as planned (flat group)": (g.scenario, base),
+                "replay off": (g.scenario, {**base, "probe_wheels": None}),
+                f"window {sc.track.window_sleepers} sleepers": (small, base),
+                "flats removed": (round_sc, base),
+                f"flats removed, window {sc.track.window_sleepers}": (round_small, base)}
+    return g, variants
+
+
+def profile(steps: int, rounds: int) -> dict:
+    warnings.simplefilter("ignore")  # AccuracyWarning at dt 1e-5
+    g, variants = profile_variants()
+    best: dict[str, dict] = {}
+    for _ in range(rounds):
+        for name, (scenario, kwargs) in variants.items():
+            started = time.process_time()
+            sim = Simulation(scenario, **kwargs)
+            built = time.process_time()
+            sim.step(steps)
+            done = time.process_time()
+            row = {"us_per_step": 1e6 * (done - built) / steps, "build_s": built - started, "dofs": sim.summary()["dofs"],
+                   "newton_iterations_mean": sim.summary()["newton_iterations_mean"]}
+            if name not in best or row["us_per_step"] < best[name]["us_per_step"]:
+                best[name] = row
+    print(f"group {g.index} (wheels {g.wheels[0]}-{g.wheels[-1]}, simulating {len(g.simulated_wheels)} wheels), "
+          f"its first {steps} steps, best of {rounds}:")
+    for name, row in best.items():
+        print(f"  {name:32s} {row['us_per_step']:6.0f} us a step, {row['dofs']} DOFs, build {row['build_s']:.1f} s, "
+              f"Newton {row['newton_iterations_mean']:.2f} a step", flush=True)
+    return best
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--wagons", type=int, nargs="+", default=[10, 60])
@@ -198,9 +255,15 @@ def main() -> None:
     ap.add_argument("--memory", action="store_true", help="peak memory at 10, 60, 150 wagons, dt 1e-4")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--dt", type=float, default=1e-5)
+    ap.add_argument("--profile", action="store_true", help="where a flat group's step goes (see above)")
+    ap.add_argument("--steps", type=int, default=3000, help="--profile: steps timed per variant")
+    ap.add_argument("--rounds", type=int, default=3, help="--profile: interleaved rounds")
     ap.add_argument("--estimate", type=int, nargs="*", default=[],
                     help="train lengths whose cost to estimate from the last measured run (not run)")
     a = ap.parse_args()
+    if a.profile:
+        print(json.dumps(profile(a.steps, a.rounds)))
+        return
     if a.memory:
         results = [run_case(n, 1e-4, a.workers, flats=False, rate_hz=10000.0) for n in (10, 60, 150)]
     else:
