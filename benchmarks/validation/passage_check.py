@@ -12,8 +12,9 @@ the wagons beyond its context are round groups, run over the static decay's infl
 3.5 m (more than a flat's revolution) before the first group, whose core's leading wheel enters
 the impacts' influence length L before the site, and runs to the passage's end; both models get
 a window that reaches L + 3.5 m + the site's length ahead of and behind the wheels (the round
-groups too: the scenario's window suffices for them). Criteria (issue 13): each wheel's detector peak within 1 %, each instrument channel within
-1 % of its coupled peak (largest difference over the passage).
+groups too: the scenario's window suffices for them). Criteria (issue 13): each wheel's detector
+peak within 1 %, each instrument channel within 1 % of its coupled peak (largest difference over
+the passage).
 
 Friction 0 (rigid rolling) is the primary case. With friction (Tab. 1: 0.3) each impact slips the
 flat wheel, so the coupled train's flats are not at their rigid-rolling angle when a group starts:
