@@ -26,12 +26,13 @@ from pathlib import Path
 from ..instruments import load_instruments, simulation_for
 from ..sim import load_scenario
 from ..sinks import execute, open_sinks
+from ..workers import spawn_pool
 from . import CommandError
 from .outputs import check_directory_output
 from .progress import CaseBar, wanted, write
 from .sweep_spec import Case, Sweep, load_sweep
 from .sweep_table import WHEEL_COLUMNS, typed_table, wheel_rows, write_parquet
-from .workers import dask_client, default_workers, spawn_pool
+from .workers import dask_client, default_workers
 
 FIRST_COLUMNS = ["id", "name", "status", "error"]
 FIGURES = ["static_wheel_load_n", "peak_contact_force_n", "peak_contact_force_time_s", "longest_contact_loss_s",

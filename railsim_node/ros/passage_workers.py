@@ -1,11 +1,14 @@
 """The worker processes that compute a played passage's groups ahead (passage_player.py).
 
-Spawned processes (as commands/workers.py's) that end with the node: each asks the kernel
-for SIGKILL when the thread that started it ends (Linux prctl PR_SET_PDEATHSIG), so a node that
-stops mid-passage, or is killed, leaves no process computing a group nobody will publish. Only
-the standard library is imported here: a worker loads this module before its first group.
+Spawned processes (railsim_node/workers.py's LocalPool, as the command's) that end with the node:
+each asks the kernel for SIGKILL when the thread that started it ends (Linux prctl
+PR_SET_PDEATHSIG), so a node that stops mid-passage, or is killed, leaves no process computing a
+group nobody will publish. A worker that dies breaks the pool: the unfinished groups run once more
+on a fresh pool; a second death raises WorkerDiedError. Only the standard library (and
+railsim_node.workers, railsim_node.errors, which import only it) is imported here: a worker loads
+this module before its first group.
 
-    with passage_pool(2) as map_:
+    with passage_pool(2, on_restart=log) as map_:
         for result in map_(run_group, tasks):   # in task order, 2 per worker in flight
             ...
 """
@@ -15,14 +18,17 @@ from __future__ import annotations
 import ctypes
 import os
 import signal
-from concurrent.futures import ProcessPoolExecutor
-from collections import deque
 from contextlib import contextmanager
-from multiprocessing import get_context
-from typing import Callable, Iterable, Iterator
+from typing import Callable
 
-IN_FLIGHT_PER_WORKER = 2  # results that come back early do not pile up in memory
+from ..errors import RailsimError
+from ..workers import LocalPool
+
 _PR_SET_PDEATHSIG = 1
+
+
+class WorkerDiedError(RailsimError, RuntimeError):
+    """A worker process died again (killed, out of memory) while the same groups were rerun."""
 
 
 def _start_worker(parent_pid: int) -> None:
@@ -38,24 +44,16 @@ def _start_worker(parent_pid: int) -> None:
         os._exit(0)
 
 
+def _died_again() -> WorkerDiedError:
+    return WorkerDiedError("workers: a worker process died again (killed or out of memory) while rerunning the "
+                           "same groups; the passage cannot go on")
+
+
 @contextmanager
-def passage_pool(workers: int):
-    """A map(fn, tasks) on `workers` spawned processes, results in task order; the pool is shut
+def passage_pool(workers: int, on_restart: Callable[[int], None]):
+    """A map(fn, tasks) on `workers` spawned processes, results in task order; on_restart(n) is
+    told when a worker died and n unfinished groups run again on a fresh pool. The pool is shut
     down on exit without waiting for a group still running (it dies with this thread)."""
-    # spawn: workers start clean (no copied numba/ROS state of this process)
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=get_context("spawn"), initializer=_start_worker,
-                               initargs=(os.getpid(),))
-
-    def map_(fn: Callable, tasks: Iterable) -> Iterator:
-        todo, flight = iter(tasks), deque()
-        while True:
-            while len(flight) < workers * IN_FLIGHT_PER_WORKER and (task := next(todo, None)) is not None:
-                flight.append(pool.submit(fn, task))
-            if not flight:
-                return
-            yield flight.popleft().result()
-
-    try:
-        yield map_
-    finally:
-        pool.shutdown(wait=False, cancel_futures=True)
+    with LocalPool(workers, _start_worker, (os.getpid(),), on_restart=on_restart, died_again=_died_again,
+                   wait_on_close=False) as pool:
+        yield pool
