@@ -4,9 +4,13 @@ ones inside functions; relative imports resolved against the importing module).
     sim          the physics core: numpy/scipy/numba only
     passage      a train's passage as superposed wheel groups (may use sim and instruments)
     recording    MCAP/CDR from topic names, type names and bytes (may use sim)
-    ros, viz, instruments, sinks, commands, cli   above them
+    ros, viz, instruments, sinks, commands, cli   above them; ros does not use commands (what
+                 the node and the command share lives below both: passage, workers.py)
 
-errors.py is below everything (it imports nothing from the package). No two command modules import
+errors.py is below everything (it imports nothing from the package); workers.py (the ordered
+in-flight loop of the command's and the node's worker processes) imports nothing from it either,
+and the node's worker module only the standard library, workers.py and errors.py (a worker loads
+it before its first group). No two command modules import
 each other (shared helpers live in commands/__init__.py, view.py's scene arguments, sinks.py)."""
 
 from __future__ import annotations
@@ -23,8 +27,12 @@ FORBIDDEN = {
     "sim": {"ros", "viz", "commands", "recording", "instruments", "cli", "sinks"},
     "recording": {"ros", "viz", "commands", "instruments", "cli", "sinks"},
     "passage": {"ros", "viz", "commands", "recording", "cli", "sinks"},
+    "ros": {"commands", "cli"},
+    "workers": {"*"},
     "errors": {"*"},
 }
+# What a worker process imports before its first group: the standard library and these.
+WORKER_MODULES = {"railsim_node.ros.passage_workers", "railsim_node.workers", "railsim_node.errors"}
 
 
 def module_name(path: Path) -> str:
@@ -93,6 +101,16 @@ def test_lower_layers_import_nothing_above_them(layer):
                    if (target := layer_of(name)) is not None and target != layer
                    and ("*" in forbidden or target in forbidden))
     assert not wrong, "\n".join(wrong)
+
+
+@pytest.mark.parametrize("module", sorted(WORKER_MODULES))
+def test_the_worker_modules_import_only_the_standard_library(module):
+    import sys
+    imports = package_imports()[module]
+    outside = sorted(n for n in imports if n.split(".")[0] != PACKAGE and n.split(".")[0] not in sys.stdlib_module_names)
+    assert not outside, outside
+    inside = {n for n in imports if n.split(".")[0] == PACKAGE}
+    assert all(any(n == m or n.startswith(m + ".") for m in WORKER_MODULES) for n in inside), sorted(inside)
 
 
 def test_no_two_command_modules_import_each_other():

@@ -22,20 +22,16 @@ import time
 from pathlib import Path
 
 from ..instruments import load_instruments
-from ..instruments.filters import decimation_factor
-from ..instruments.instrument_set import probe_rate_hz, probes_for, rate_key
-from ..passage import Passage, plan_passage
-from ..passage.plan import site_extent_m
-from ..sim import ParameterError, SimulationError
+from ..passage import Passage
+from ..passage.prepare import PreparedPassage, prepare_passage
+from ..sim import SimulationError
 from ..sinks import DeferredSignals, PassageMcapSink
 from . import CommandError
-from .ground_truth import truth_csv, truth_rows
 from .outputs import Output, check_outputs, commit, partial_path
 from .progress import StepBar, wanted, write
 from .run_end import report_end, write_failure, write_summary
 from .workers import default_workers, ordered_map
 
-SITE_MAX_AHEAD_M = 100.0  # the site's first instrument, at most this far ahead of the leading wheel at t = 0
 DURATION_NOTE = ("solver.duration_s is not used by a train passage: it runs from t = 0 until the last wheel "
                  "has left the site's influence (--coupled runs the one-window train over solver.duration_s)")
 TIME_KEYS = ("peak_contact_force_time_s",)  # per-wheel core figures that are times (a group's own clock)
@@ -56,20 +52,6 @@ def passage_instruments(instruments: Path | None, overrides) -> tuple:
     return load_instruments(instruments, overrides), instruments is None
 
 
-def check_site(scenario, config) -> None:
-    """The site must lie ahead of the train on the track a passage runs on, and the instruments'
-    rates must divide the probe rate (checked before any group runs)."""
-    lo, hi = site_extent_m(probes_for(config, scenario), scenario.track.sleeper_spacing_m)
-    x0 = scenario.vehicle.start_position_m
-    if not x0 <= lo <= x0 + SITE_MAX_AHEAD_M:
-        raise ParameterError(
-            f"instruments: the site (first instrument at x = {lo:.4g} m) is outside the track of this passage; "
-            f"allowed range [{x0:g}, {x0 + SITE_MAX_AHEAD_M:g}] m (from the leading wheel's start, "
-            f"vehicle.start_position_m = {x0:g} m, to {SITE_MAX_AHEAD_M:g} m ahead of it)")
-    for spec in config.instruments:
-        decimation_factor(probe_rate_hz(config, scenario.solver.dt_s), spec.rate_hz, where=rate_key(spec))
-
-
 def group_wheels(plan, result) -> list[dict]:
     """A group's per-wheel core figures in the train's numbering and the passage's time."""
     g = plan.groups[result.group]
@@ -87,13 +69,13 @@ def group_record(plan, result) -> dict:
 class PassageRun:
     """One passage through its outputs: stream the groups, record, collect the figures."""
 
-    def __init__(self, scenario, config, *, workers: int, scheduler: str | None):
-        self.scenario = scenario
-        self.config = config
-        self.plan = plan_passage(scenario, probes_for(config, scenario), config.probe_every)
-        self.passage = Passage(self.plan, config)
-        self.truth = truth_rows(scenario, config, self.plan)
-        self.truth_text = truth_csv(self.truth)
+    def __init__(self, prepared: PreparedPassage, *, workers: int, scheduler: str | None):
+        self.scenario = prepared.scenario
+        self.config = prepared.config
+        self.plan = prepared.plan
+        self.passage = Passage(self.plan, self.config)
+        self.truth = prepared.truth
+        self.truth_text = prepared.truth_csv
         self.workers, self.scheduler = workers, scheduler
         self.wheels: list[dict] = []
         self.groups: list[dict] = []
@@ -136,7 +118,7 @@ class PassageRun:
                 finally:
                     stream.close()
         except SimulationError as exc:
-            return exc
+            return self._group_failure(exc)
         except BaseException:
             if self.sink is not None:
                 self.sink.abandon()  # left as FILE.partial: never a file that looks whole
@@ -144,6 +126,16 @@ class PassageRun:
         finally:
             self.wall_time_s = time.perf_counter() - started
         return None
+
+    def _group_failure(self, exc: SimulationError) -> SimulationError:
+        """A group's solver failure, named: the group, its wheels (train numbering) and the
+        passage's time of its last good step. Groups come back in train order, so the one that
+        failed is the first not yet in."""
+        g = self.plan.groups[len(self.groups)]
+        dt = self.scenario.solver.dt_s
+        at_s = g.start_step * dt + exc.time_s
+        return SimulationError(f"wheel group {g.index} (wheels {g.wheels[0]}-{g.wheels[-1]}) failed "
+                               f"{exc.time_s:.7f} s into its run: {exc}", exc.block, at_s)
 
     def finish(self, failure: SimulationError | None, partial: Path | None, final: Path | None,
                truth_file: Path | None) -> None:
@@ -184,7 +176,7 @@ class PassageRun:
         out["truth"] = self.truth
         if failure is not None:
             out["error"] = str(failure)
-            out["failed_at_s"] = self.end_s
+            out["failed_at_s"] = failure.time_s
         if stop:
             out["interrupted"] = int(stop.received) if getattr(stop, "received", None) is not None else True
         return out
@@ -199,8 +191,8 @@ def run_passage(args, scenario) -> int:
     outputs = [Output("--mcap", args.mcap), Output("--summary", args.summary),
                Output("ground truth (beside --mcap or --summary)", truth_file)]
     check_outputs(outputs, [args.scenario, args.from_recording, args.instruments], overwrite=args.overwrite)
-    check_site(scenario, config)
-    run = PassageRun(scenario, config, workers=args.workers or default_workers(), scheduler=args.scheduler)
+    run = PassageRun(prepare_passage(scenario, config), workers=args.workers or default_workers(),
+                     scheduler=args.scheduler)
     if default_site:
         write("train passage: no --instruments given: the default site, msgs_config/instruments.yaml")
     write(f"train passage {scenario.name}: {run.plan.n_wheels} wheels in {len(run.plan.groups)} groups, "
@@ -218,9 +210,10 @@ def run_passage(args, scenario) -> int:
         run.finish(failure, mcap, args.mcap, truth_file)
         if args.summary:
             write_summary(summary, args.summary)
-    left = f"the recording so far is {mcap}" if mcap else "nothing recorded"
-    return report_end(summary, f"a wheel group failed; no ground truth written, {left}",
-                      "the outputs hold the passage up to there")
+    left = f"the recording so far is {mcap}" if mcap and mcap.exists() else "nothing recorded"
+    # a passage that cannot be computed is refused as bad input is (issue 13): exit code 2
+    return report_end(summary, f"no ground truth written, {left}", "the outputs hold the passage up to there",
+                      failed_code=2)
 
 
 def run_passage_case(scenario, config, recording: Path | None) -> dict:
@@ -228,8 +221,7 @@ def run_passage_case(scenario, config, recording: Path | None) -> dict:
     written whole or left as `<stem>.partial.mcap`; its summary."""
     if config is None:
         config = load_instruments(None)
-    check_site(scenario, config)
-    run = PassageRun(scenario, config, workers=1, scheduler=None)
+    run = PassageRun(prepare_passage(scenario, config), workers=1, scheduler=None)
     partial = recording.with_name(recording.stem + ".partial.mcap") if recording else None
     failure = run.stream(partial)
     run.finish(failure, partial, recording, truth_path(recording, None))

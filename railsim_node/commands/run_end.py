@@ -12,13 +12,14 @@ from .outputs import commit, partial_path
 
 
 def report_end(summary: dict, failed_note: str = "the outputs hold the run up to there",
-               interrupted_note: str = "the outputs hold the run up to there") -> int:
-    """Print the summary, and one line on stderr after a solver failure or a signal; the exit code."""
+               interrupted_note: str = "the outputs hold the run up to there", failed_code: int = 1) -> int:
+    """Print the summary, and one line on stderr after a solver failure or a signal; the exit code
+    (`failed_code` after a solver failure)."""
     print(format_summary(summary))
     if "error" in summary:
         print(f"railsim simulate: error: {summary['error']} (at sim time {summary['failed_at_s']:.6f} s; "
               f"{failed_note})", file=sys.stderr)
-        return 1
+        return failed_code
     if "interrupted" in summary:
         print(f"railsim simulate: interrupted at sim time {summary['sim_time_s']:.6f} s; {interrupted_note}",
               file=sys.stderr)

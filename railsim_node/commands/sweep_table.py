@@ -38,7 +38,7 @@ CORE_WHEEL = ["offset_m", "static_wheel_load_n", "mean_contact_force_n", "peak_c
               "static_rail_deflection_m", "peak_rail_deflection_m"]
 DETECTOR_WHEEL = ["static_load_n", "peak_load_n", "peak_time_s", "peak_bridge", "mean_load_n", "dynamic_ratio",
                   "alarm_level_n", "alarm_index", "bridges_measured", "complete"]
-# a train passage's ground truth (commands/ground_truth.py), its first flat only (the CSV has them all)
+# a train passage's ground truth (passage/truth.py), its first flat only (the CSV has them all)
 TRUTH_WHEEL = ["wagon", "axle_in_wagon", "payload_kg", "extra_load_n", "n_flats", "flat1_length_m", "flat1_depth_m",
                "flat1_shape", "flat1_angle_deg", "first_flat_contact_time_s"]
 WHEEL_COLUMNS = ["id", "name", "wheel", *CORE_WHEEL, *(f"detector_{k}" for k in DETECTOR_WHEEL),

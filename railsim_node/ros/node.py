@@ -104,8 +104,9 @@ class RailsimNode(Node):
         self._timer = self.create_timer(self._p("chunk_period_s"), self._tick, clock=self._steady)
 
     def _passage_ended(self, code: int) -> None:
+        """Done or failed: as a run's end or solver failure, the node exits only with exit_on_done."""
         self.exit_code = code
-        if code or self._p("exit_on_done"):
+        if self._p("exit_on_done"):
             self.done = True
 
     # --- parameters -----------------------------------------------------------------------------

@@ -4,7 +4,9 @@ wheel groups computed ahead on local processes, their messages published at real
 PassageFeed, a thread of the node's process, streams the passage (railsim_node.passage) with its
 groups run on `workers` spawned processes (passage_workers.py), never in the node's process: the
 core holds the GIL for a whole step() call and would stall the node's timer. The workers end with
-the feed (a node stopped mid-passage leaves none computing); one that dies fails the passage. The
+the feed (a node stopped mid-passage leaves none computing); one that dies has its unfinished
+groups rerun once on a fresh pool, a second death fails the passage (the recording is then closed
+without its summary, the node stays up unless exit_on_done). The
 feed turns each group's newly final stretch into wire messages with the code of the offline
 recording (passage_messages.py), so the node publishes and records the bytes `railsim simulate
 --mcap` writes. PassagePlayer, on the node's timer, lets them out as the Pacer says (pacer.py, in steps
@@ -26,22 +28,19 @@ from __future__ import annotations
 import threading
 import time
 from collections import deque
-from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from typing import Callable
 
-from ..commands.ground_truth import truth_csv, truth_rows
-from ..commands.passage_run import check_site
 from ..instruments import load_instruments
-from ..instruments.instrument_set import probes_for
-from ..passage import Passage, plan_passage
+from ..passage import Passage
+from ..passage.prepare import prepare_passage
 from ..sim import ParameterError, SimulationError
 from .diagnostics import ChunkStats, NodeStatus
 from .node_outputs import NodeOutputs, SinkSettings
 from .pacer import FactorMeter, Pacer
 from .params import WORKERS_RANGE
 from .passage_messages import TRUTH_ATTACHMENT, PassageMessages, Wire
-from .passage_workers import passage_pool
+from .passage_workers import WorkerDiedError, passage_pool
 from .topics import TopicMap
 
 INITIAL_COST_PER_STEP_S = 1e-5  # publishing cost per dt step until measured (the pacer's budget)
@@ -80,8 +79,10 @@ class PassageFeed:
     """The passage's messages, computed ahead in a thread; `take` hands them out in order."""
 
     def __init__(self, plan, config, messages: PassageMessages, workers: int,
-                 max_pending_bytes: int = MAX_PENDING_BYTES):
+                 max_pending_bytes: int = MAX_PENDING_BYTES, warn: Callable[[str], None] = lambda line: None):
+        """warn(line): told (from the feed's thread) when a dead worker's groups are rerun."""
         self.plan = plan
+        self._warn = warn
         self.max_pending_bytes = max_pending_bytes
         self._passage = Passage(plan, config)
         self._messages = messages
@@ -155,7 +156,7 @@ class PassageFeed:
 
     def _run(self) -> None:
         try:
-            with passage_pool(self.workers) as map_:
+            with passage_pool(self.workers, on_restart=self._restarted) as map_:
                 stream = self._passage.stream(map=map_)
                 try:
                     for block, readings, _ in stream:
@@ -169,11 +170,15 @@ class PassageFeed:
             self.complete = True
         except SimulationError as exc:
             self.failure = f"a wheel group failed: {exc}"
-        except BrokenProcessPool:
-            self.failure = "workers: a worker process died (killed or out of memory); the passage cannot go on"
-        except Exception as exc:  # a worker that died twice, a file the groups cannot read: said in one line
+        except WorkerDiedError as exc:
+            self.failure = str(exc)
+        except Exception as exc:  # e.g. a file the groups cannot read: said in one line
             text = str(exc).strip().splitlines()
             self.failure = text[0] if text else type(exc).__name__
+
+    def _restarted(self, unfinished: int) -> None:
+        self._warn(f"workers: a worker process died (killed or out of memory); rerunning {unfinished} unfinished "
+                   f"group(s) on a fresh pool")
 
 
 class _NodeTopics:
@@ -234,15 +239,14 @@ class PassagePlayer:
         log = node.get_logger()
         workers = checked_workers(p("workers"))
         config = load_instruments(p("instruments_file") or None)
-        check_site(scenario, config)
+        prepared = prepare_passage(scenario, config)
         log.info("train passage: duration_s is not used; the passage plays from t = 0 until its last wheel "
                  "has left the site's influence")
         if not p("instruments_file"):
             log.info("train passage: no instruments_file given: the default site, msgs_config/instruments.yaml")
-        truth = truth_csv(truth_rows(scenario, config))
+        truth, plan = prepared.truth_csv, prepared.plan
         messages = PassageMessages(scenario, config, truth, topic_map)
-        plan = plan_passage(scenario, probes_for(config, scenario), config.probe_every)
-        feed = PassageFeed(plan, config, messages, workers)
+        feed = PassageFeed(plan, config, messages, workers, warn=log.warning)
         settings = SinkSettings.from_parameters(p)
         if settings.rerun and settings.rerun != "off":
             log.info("rerun: a train passage runs its wagons in separate windows and has no one 3D scene; "
@@ -324,11 +328,28 @@ class PassagePlayer:
         self.pacer.reanchor(time.monotonic() if now is None else now, self.published_steps)
 
     def _fail(self, reason: str, now: float) -> None:
+        """The passage stops: one line on the log and in /diagnostics (state failed), the
+        recording closed without its summary; the node stays up unless exit_on_done."""
         self._failure = reason
         self.phase = "failed"
-        self._log.error(f"train passage failed: {reason}")
-        self.publish_diagnostics(now)
+        self.publish_diagnostics(now)  # recorded too, before the recording is closed
+        self._log.error(f"train passage failed: {reason}; {self._abandon_recording()}")
         self._on_end(1)
+
+    def _abandon_recording(self) -> str:
+        """A failed passage's recording must not look complete: as `railsim simulate` leaves its
+        FILE.partial, the file is closed without its MCAP summary (what was published is in it,
+        `railsim recover` completes that part). What is left, said in a few words."""
+        recorder = self.out.recorder
+        if recorder is None:
+            return "nothing recorded"
+        path = recorder.paths[-1]
+        try:
+            recorder.flush()
+        except OSError:
+            pass  # a full disk: the file ends at its last whole chunk either way
+        self.out.close_sinks(abandon=True)
+        return f"the recording {path} is left without its summary (incomplete; `railsim recover` completes it)"
 
     def publish_diagnostics(self, now: float) -> None:
         feed, f = self.feed, self._factors

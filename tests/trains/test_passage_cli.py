@@ -21,7 +21,7 @@ from mcap.reader import make_reader
 
 from railsim_node.cli import main
 from railsim_node.commands import passage_run
-from railsim_node.commands.ground_truth import instrument_positions_m, truth_rows
+from railsim_node.passage.truth import instrument_positions_m, truth_rows
 from railsim_node.instruments import load_instruments
 from railsim_node.sim import load_scenario
 from railsim_node.sim.train_wheels import drawn_wheels
