@@ -6,10 +6,9 @@ groups run on `workers` spawned processes (passage_workers.py), never in the nod
 core holds the GIL for a whole step() call and would stall the node's timer. The workers end with
 the feed (a node stopped mid-passage leaves none computing); one that dies has its unfinished
 groups rerun once on a fresh pool, a second death fails the passage (the recording is then closed
-without its summary, the node stays up unless exit_on_done). The
-feed turns each group's newly final stretch into wire messages with the code of the offline
-recording (passage_messages.py), so the node publishes and records the bytes `railsim simulate
---mcap` writes. PassagePlayer, on the node's timer, lets them out as the Pacer says (pacer.py, in steps
+without its summary, the node stays up unless exit_on_done). The feed turns each group's newly
+final stretch into wire messages with the code of the offline recording (passage_messages.py), so
+the node publishes and records the bytes `railsim simulate --mcap` writes. PassagePlayer, on the node's timer, lets them out as the Pacer says (pacer.py, in steps
 of the scenario's dt): every message once, in the stream's order.
 
 When to start at real_time_factor r > 0: once the passage computed ahead, A seconds of sim time,

@@ -291,3 +291,30 @@ def test_sigint_stops_a_passage_between_two_groups_with_whole_files(tmp_path):
     with mcap.open("rb") as f:
         assert make_reader(f).get_summary() is not None  # closed whole
     assert not partial.exists()
+
+
+# A real solver failure, cheap: Newton gets two iterations, enough for round wheels at dt 1e-4 but
+# not at a flat's impact; the flat is on the last wagon's leading wheel, so group 0 (wagons 0, 1)
+# runs whole and group 1 (core wagon 1, with wagon 2 as its context) fails at the impact.
+FAILING = ["train.wheels=[{index: 8, flats: [{length_m: 0.1}]}]", "solver.newton_max_iter=2"]
+
+
+@pytest.mark.parametrize("workers", ["1", "2"])
+def test_a_group_whose_solver_fails_is_one_line_exit_2_and_no_complete_output(tmp_path, capsys, workers):
+    mcap, summary = tmp_path / "f.mcap", tmp_path / "f.json"
+    args = [a if a != f"train.wagons={WAGONS}" else "train.wagons=3"
+            for a in _args("--mcap", mcap, "--summary", summary, "--workers", workers)]
+    for s in FAILING:
+        args += ["--set", s]
+    assert main(args) == 2
+    errors = [line for line in capsys.readouterr().err.splitlines() if ": warning: " not in line]
+    assert len(errors) == 1, errors
+    assert errors[0].startswith("railsim simulate: error: wheel group 1 (wheels 4-7) failed ")
+    assert "Newton-Raphson did not converge" in errors[0] and "at sim time" in errors[0], errors
+    # no file that looks complete: the recording without its summary, the summary marked failed
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.json", "f.mcap.partial"]
+    assert not (tmp_path / "f.mcap.partial").read_bytes().endswith(b"\x89MCAP0\r\n")  # no footer: not closed
+    s = json.loads(summary.read_text())
+    assert s["status"] == "failed" and s["error"].startswith("wheel group 1 (wheels 4-7) failed")
+    assert s["passage"]["groups_run"] == 1 and s["sim_time_s"] < s["failed_at_s"] < s["passage"]["end_s"]
+    assert "truth" in s and "%.6f s" % s["failed_at_s"] in errors[0]
