@@ -9,6 +9,7 @@ The passages are short and coarse (1 and 2 wagons, dt 1e-4, round wheels, the de
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 import time
@@ -369,3 +370,80 @@ def test_sigint_mid_passage_stops_closes_the_recording_and_leaves_no_worker(prob
     # the worker dies with the node (its parent's death signal): none left computing
     assert probe.spin_until(lambda: not any(Path(f"/proc/{p}").exists() for p in workers), 10), \
         [p for p in workers if Path(f"/proc/{p}").exists()]
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_text()
+    except OSError:  # gone meanwhile
+        return ""
+
+
+def _new_worker(probe, node, old: set[int]) -> int:
+    """The pid of a passage worker of `node` not in `old`, once it exists (the resource tracker,
+    also a child, is not a worker)."""
+    found: list[int] = []
+
+    def appeared() -> bool:
+        found[:] = sorted(p for p in _children(node.proc.pid) - old if "spawn_main" in _cmdline(p))
+        return bool(found)
+
+    assert probe.spin_until(appeared, STARTUP_TIMEOUT_S), node.log()
+    return found[0]
+
+
+def _passage_diagnostics(probe) -> list[tuple[str, dict]]:
+    """(message, values) of every /diagnostics status the node sends from now on."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    got: list[tuple[str, dict]] = []
+    probe.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                   lambda m: got.append((m.status[0].message, _diag(m))), 100)
+    return got
+
+
+def test_a_killed_worker_has_its_groups_rerun_and_the_passage_completes(probe, node_processes, site, tmp_path):
+    import signal
+    from railsim_node.recording import Recording
+    diagnostics = _passage_diagnostics(probe)
+    record = tmp_path / "rerun.mcap"
+    node = node_processes(_node_params(site, 1, record_path=str(record), real_time_factor=0.0, workers=1))
+    assert probe.spin_until(lambda: diagnostics, STARTUP_TIMEOUT_S), node.log()  # matched: none missed
+    os.kill(_new_worker(probe, node, set()), signal.SIGKILL)
+    assert probe.spin_until(lambda: node.proc.poll() is not None, PASSAGE_TIMEOUT_S), node.log()
+    assert node.wait(0) == 0, node.log()
+    assert "rerunning 1 unfinished group(s) on a fresh pool" in node.log()
+    assert Recording(record).complete
+    states = [d["passage_state"] for _, d in diagnostics]
+    assert states and states[-1] == "done" and "failed" not in states, states
+    assert diagnostics[-1][1]["groups_done"] == "1"
+
+
+def test_a_second_worker_death_fails_the_passage_in_one_line_and_the_node_stays_up(probe, node_processes, site,
+                                                                                    tmp_path):
+    """Both the worker and the one that reruns its groups killed: the passage stops (one line on
+    the log, state failed in /diagnostics), its recording has no summary (it does not look
+    complete), and the node answers its services until it is stopped."""
+    import signal
+    from railsim_node.recording import Recording
+    diagnostics = _passage_diagnostics(probe)
+    record = tmp_path / "failed.mcap"
+    node = node_processes(_node_params(site, 2, record_path=str(record), real_time_factor=0.0, workers=1,
+                                       exit_on_done=False))
+    assert probe.spin_until(lambda: diagnostics, STARTUP_TIMEOUT_S), node.log()  # matched: none missed
+    first = _new_worker(probe, node, set())
+    os.kill(first, signal.SIGKILL)
+    assert probe.spin_until(lambda: "rerunning 2 unfinished group(s)" in node.log(), STARTUP_TIMEOUT_S), node.log()
+    os.kill(_new_worker(probe, node, {first}), signal.SIGKILL)
+    assert probe.spin_until(lambda: any(d["passage_state"] == "failed" for _, d in diagnostics)
+                            and "train passage failed" in node.log(), STARTUP_TIMEOUT_S), node.log()
+    message = [m for m, d in diagnostics if d["passage_state"] == "failed"][-1]
+    assert "a worker process died again" in message, message
+    errors = [ln for ln in node.log().splitlines() if "train passage failed" in ln]
+    assert len(errors) == 1 and "died again" in errors[0] and "without its summary" in errors[0], node.log()
+    assert node.proc.poll() is None, node.log()  # exit_on_done false: the node stays up
+    answer = probe.trigger("pause")
+    assert not answer.success and "failed" in answer.message
+    assert record.exists() and not Recording(record).complete
+    node.signal(signal.SIGINT)
+    assert node.wait(STARTUP_TIMEOUT_S) == 1, node.log()
+    assert not Recording(record).complete  # closing the node did not add a summary
