@@ -1,22 +1,29 @@
 """Memory growth of one output sink per simulated second, in-process (no ROS, no node).
 
     .venv/bin/python benchmarks/sink_memory.py view [--min-batch-frames 20] [--no-footer] [--sim-s 10]
-    .venv/bin/python benchmarks/sink_memory.py recording [--sim-s 10]
+    .venv/bin/python benchmarks/sink_memory.py recording [--chunk-bytes 1048576] [--sim-s 10]
 
 The core steps in --chunk-steps chunks (1500 at dt 1e-5: what the node runs per 0.1 s tick at a
 real-time factor of 0.15) and feeds one sink: `view` the rerun .rrd (RerunSink, rerun=save),
 `recording` the MCAP (Recorder, the node's topics and bytes). Printed: the process's anonymous
 memory (RssAnon) from the second simulated second on and its slope per simulated second, and how
-many chunks the file got per simulated second (.rrd messages, or MCAP chunks). --no-footer: the
-.rrd without rerun's footer (`FileSink(write_footer=False)`), to tell the footer's share apart.
+many chunks the file got per simulated second (.rrd messages, or MCAP chunks) and the growth per
+chunk. Beside it, to tell the components apart: the Python heap (tracemalloc, numpy's buffers
+included; --tracemalloc, it slows the run), glibc's heap (mallinfo2: Python's large objects, rclpy,
+the C++ of Fast DDS) and the rest of the anonymous memory (mimalloc: rerun's Rust side and pyarrow).
+--no-footer: the .rrd without rerun's footer (`FileSink(write_footer=False)`), to tell the footer's
+share apart.
 """
 
 from __future__ import annotations
 
 import argparse
+import ctypes
 import struct
 import sys
 import tempfile
+import time
+import tracemalloc
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +35,27 @@ SETTLE_S = 2.0  # sim time before the slope is fitted (JIT, first allocations)
 
 def _anon_mb() -> float:
     with open("/proc/self/status") as f:
-        return next(int(line.split()[1]) for line in f if line.startswith("RssAnon:")) / 1024
+        return next(int(line.split()[1]) for line in f if line.startswith("RssAnon:")) * 1024 / 1e6
+
+
+class _MallInfo2(ctypes.Structure):
+    _fields_ = [(name, ctypes.c_size_t) for name in ("arena", "ordblks", "smblks", "hblks", "hblkhd", "usmblks",
+                                                     "fsmblks", "uordblks", "fordblks", "keepcost")]
+
+
+def _glibc_mb() -> float:
+    """What glibc's malloc holds from the system (its arenas and its mmapped blocks), MB."""
+    mallinfo2 = ctypes.CDLL(None).mallinfo2
+    mallinfo2.restype = _MallInfo2
+    info = mallinfo2()
+    return (info.arena + info.hblkhd) / 1e6
+
+
+def heaps_mb() -> tuple[float, float, float]:
+    """This process's anonymous memory, glibc's heap and the Python heap (nan unless tracemalloc
+    traces), MB: the components of a growth (soak_node.py samples the node with it too)."""
+    traced = tracemalloc.get_traced_memory()[0] / 1e6 if tracemalloc.is_tracing() else float("nan")
+    return _anon_mb(), _glibc_mb(), traced
 
 
 def _rrd_messages(path: Path) -> int:
@@ -64,7 +91,8 @@ def _recording(sim, path: Path, a):
     from railsim_node.sim import scenario_to_yaml
     from railsim_node.recording import Recorder
     builder = MessageBuilder(sim, load_topic_map())
-    rec = Recorder(path, builder.topic_types(), builder.qos(), scenario_to_yaml(sim.scenario))
+    rec = Recorder(path, builder.topic_types(), builder.qos(), scenario_to_yaml(sim.scenario),
+                   chunk_size=a.chunk_bytes)
 
     def write(block):
         for topic, data, stamp in wire_messages(builder, block):
@@ -83,25 +111,38 @@ def main(argv=None) -> int:
     p.add_argument("--chunk-steps", type=int, default=1500)
     p.add_argument("--min-batch-frames", type=int, default=20)
     p.add_argument("--no-footer", action="store_true")
+    p.add_argument("--chunk-bytes", type=int, default=1 << 20, help="recording: the MCAP chunk size")
+    p.add_argument("--tracemalloc", action="store_true", help="also trace the Python heap")
     a = p.parse_args(argv)
-    if not (a.sim_s > SETTLE_S + 2 and a.chunk_steps > 0 and a.min_batch_frames > 0):
-        p.error(f"--sim-s > {SETTLE_S + 2:g}, --chunk-steps > 0 and --min-batch-frames > 0")
+    if not (a.sim_s > SETTLE_S + 2 and a.chunk_steps > 0 and a.min_batch_frames > 0 and a.chunk_bytes > 0):
+        p.error(f"--sim-s > {SETTLE_S + 2:g}, --chunk-steps > 0, --min-batch-frames > 0 and --chunk-bytes > 0")
+    if a.tracemalloc:
+        tracemalloc.start()
     sim = Simulation(load_scenario(None, ["solver.dt_s=1e-05", "solver.duration_s=0.0"]))
     with tempfile.TemporaryDirectory(prefix="railsim-sink-memory-") as tmp:
         path = Path(tmp) / ("view.rrd" if a.sink == "view" else "run.mcap")
         write, close, chunks = (_view if a.sink == "view" else _recording)(sim, path, a)
-        samples, next_s = [], SETTLE_S
+        samples, next_s, cpu_start_s = [], SETTLE_S, None
         while sim.time_s < a.sim_s:
             write(sim.step(a.chunk_steps))
             if sim.time_s >= next_s:
-                samples.append((sim.time_s, _anon_mb()))
+                samples.append((sim.time_s, *heaps_mb()))
+                cpu_start_s = time.process_time() if cpu_start_s is None else cpu_start_s
                 next_s += 1.0
+        cpu_per_s = (time.process_time() - cpu_start_s) / (sim.time_s - samples[0][0])
         close()
-        t, mb = np.array(samples).T
-        print(f"{a.sink}{'' if a.sink == 'recording' else f', batches of {a.min_batch_frames}'}"
-              f"{', no footer' if a.no_footer else ''}: anonymous memory {mb[0]:.1f} -> {mb[-1]:.1f} MB from "
-              f"{t[0]:.1f} to {t[-1]:.1f} s of sim time, {np.polyfit(t, mb, 1)[0]:+.4f} MB per simulated second; "
-              f"{chunks() / sim.time_s:.0f} chunks per simulated second")
+        t, anon, glibc, traced = np.array(samples).T
+        per_s = {name: np.polyfit(t, y, 1)[0] for name, y in
+                 (("anon", anon), ("glibc", glibc), ("rest", anon - glibc), ("python", traced))}
+        chunks_per_s = chunks() / sim.time_s
+        label = (f"{a.sink}{f', {a.chunk_bytes} B chunks' if a.sink == 'recording' else f', batches of {a.min_batch_frames}'}"
+                 f"{', no footer' if a.no_footer else ''}")
+        print(f"{label}: anonymous memory {anon[0]:.1f} -> {anon[-1]:.1f} MB from {t[0]:.1f} to {t[-1]:.1f} s of "
+              f"sim time, {per_s['anon']:+.4f} MB per simulated second; {chunks_per_s:.0f} chunks per simulated "
+              f"second, {per_s['anon'] / chunks_per_s * 1e6:+.0f} B per chunk; {cpu_per_s:.2f} s of CPU per "
+              f"simulated second")
+        print(f"  of which per simulated second: glibc heap {per_s['glibc']:+.4f} MB, the rest (mimalloc) "
+              f"{per_s['rest']:+.4f} MB; Python heap (tracemalloc) {per_s['python']:+.4f} MB")
     return 0
 
 

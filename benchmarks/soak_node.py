@@ -16,8 +16,12 @@ loaded machine does not change: what grows per message or per chunk grows per si
 anonymous memory beside it, the heaps without mapped files), CPU seconds per simulated second
 (first/last minute of the window, and its slope per minute), the achieved real-time factor and the
 file checks. A leak shows as a positive RSS slope; a cost that grows with the run length as a
-positive CPU slope. --no-record / --no-view turn a sink off, to tell their shares apart. Exit
-code 0 when the files are complete and consistent, 1 otherwise.
+positive CPU slope. --no-record / --no-view turn a sink off, to tell their shares apart. --heaps
+runs the node under a probe thread (this script, `--node-probe`) that reads its heaps as
+sink_memory.py does: glibc's malloc (rclpy, Fast DDS, Python's large objects), the rest of the
+anonymous memory (mimalloc: rerun and pyarrow) and, with --tracemalloc (slower), the Python heap
+and, every minute, where it grew since the first minute (python_growth.txt beside the files).
+Exit code 0 when the files are complete and consistent, 1 otherwise.
 """
 
 from __future__ import annotations
@@ -30,7 +34,9 @@ import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
+import tracemalloc
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -42,6 +48,7 @@ NODE = Path(sys.executable).with_name("railsim-node")
 RERUN = Path(sys.executable).with_name("rerun")
 DDS_PROFILE = REPO / "msgs_config" / "fastdds_localhost.xml"
 STOP_TIMEOUT_S = 60.0
+TOP_EVERY_S = 60.0  # --tracemalloc: how often the probe writes where the Python heap grew
 
 
 @dataclass(frozen=True)
@@ -51,6 +58,8 @@ class Sample:
     rss_mb: float
     anon_mb: float  # of which anonymous memory (heaps, not mapped files)
     cpu_s: float
+    glibc_mb: float = float("nan")  # --heaps: glibc's malloc, from the node's probe thread
+    python_mb: float = float("nan")  # --tracemalloc: the Python heap
 
 
 def _args(argv):
@@ -64,6 +73,8 @@ def _args(argv):
     p.add_argument("--no-view", action="store_true", help="rerun:=off")
     p.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
                    help="another node parameter (e.g. -p output_rate_hz:=2000.0)")
+    p.add_argument("--heaps", action="store_true", help="also sample the node's glibc heap (a probe thread in it)")
+    p.add_argument("--tracemalloc", action="store_true", help="with --heaps: also the Python heap (slows the node)")
     a = p.parse_args(argv)
     if not (a.minutes > 0 and 0 <= a.settle_minutes < a.minutes and a.sample_s > 0):
         p.error("--minutes > 0, 0 <= --settle-minutes < --minutes and --sample-s > 0")
@@ -125,6 +136,43 @@ def _anon_mb(pid: int) -> float:
     return kb * 1024 / 1e6
 
 
+def _node_with_probe(argv: list[str]) -> None:
+    """`soak_node.py --node-probe FILE SAMPLE_S TRACE --ros-args ...`: railsim-node in this process,
+    a daemon thread writing "anon glibc python" (MB) to FILE every SAMPLE_S s (replaced whole)."""
+    probe, sample_s, trace, ros_args = Path(argv[0]), float(argv[1]), argv[2] == "1", argv[3:]
+    from sink_memory import heaps_mb
+    if trace:
+        tracemalloc.start()
+
+    def sample() -> None:
+        first, taken = None, time.monotonic()
+        while True:
+            tmp = probe.with_suffix(".tmp")
+            tmp.write_text(" ".join(f"{mb:.3f}" for mb in heaps_mb()))
+            tmp.replace(probe)
+            if trace and time.monotonic() - taken >= TOP_EVERY_S:  # where the Python heap grew
+                snap, taken = tracemalloc.take_snapshot(), time.monotonic()
+                if first is None:
+                    first = snap
+                else:
+                    top = snap.compare_to(first, "lineno")[:10]
+                    probe.with_name("python_growth.txt").write_text("\n".join(map(str, top)) + "\n")
+            time.sleep(sample_s)
+    threading.Thread(target=sample, daemon=True).start()
+    from railsim_node.ros.node import main as node_main
+    sys.argv = [str(NODE), *ros_args]
+    node_main()
+
+
+def _probe_mb(probe: Path | None) -> tuple[float, float]:
+    """The node's latest (glibc, python) heap sample, or nan."""
+    try:
+        _anon, glibc, python = map(float, probe.read_text().split())
+        return glibc, python
+    except (AttributeError, OSError, ValueError):
+        return float("nan"), float("nan")
+
+
 def _report(samples: list[Sample], settle_s: float) -> None:
     window = [s for s in samples if s.wall_s >= settle_s]
     if len(window) < 3:
@@ -150,6 +198,12 @@ def _report(samples: list[Sample], settle_s: float) -> None:
     # Per simulated second: what a leak per message or per chunk costs, whatever the machine's load.
     print(f"RSS slope per simulated second: {_slope(sim, rss):+.4f} MB/s (anonymous memory "
           f"{anon[0]:.1f} -> {anon[-1]:.1f} MB, {_slope(sim, anon):+.4f} MB/s)")
+    glibc = np.array([s.glibc_mb for s in window])
+    if np.isfinite(glibc).all():
+        python = np.array([s.python_mb for s in window])
+        print(f"  per simulated second: glibc heap {glibc[0]:.1f} -> {glibc[-1]:.1f} MB, {_slope(sim, glibc):+.4f} MB/s;"
+              f" the rest (mimalloc) {_slope(sim, anon - glibc):+.4f} MB/s; Python heap "
+              f"{_slope(sim, python) if np.isfinite(python).all() else float('nan'):+.4f} MB/s")
     print(f"CPU per simulated second: {minute('first'):.2f} s first minute, {minute('last'):.2f} s last minute, "
           f"{(cpu[-1] - cpu[0]) / (sim[-1] - sim[0]):.2f} s over the window, "
           f"slope {_slope_per_min(t_mid, ratio):+.4f} s/s per min")
@@ -185,7 +239,10 @@ def main(argv=None) -> int:
     params = ["real_time_factor:=1.0", "dt_s:=1e-5", "duration_s:=0.0",
               "record_path:=''" if a.no_record else f"record_path:={mcap}",
               *(["rerun:=off"] if a.no_view else ["rerun:=save", f"rerun_path:={rrd}"]), *a.params]
-    cmd = [str(NODE), "--ros-args", *(x for prm in params for x in ("-p", prm))]
+    ros_args = ["--ros-args", *(x for prm in params for x in ("-p", prm))]
+    probe = out / "heaps.txt" if a.heaps else None
+    cmd = ([sys.executable, __file__, "--node-probe", str(probe), str(a.sample_s), str(int(a.tracemalloc)), *ros_args]
+           if a.heaps else [str(NODE), *ros_args])
     print("node:", " ".join(cmd), flush=True)
     log = open(out / "node.log", "w")
     proc = subprocess.Popen(cmd, env=env, cwd=out, stdout=log, stderr=subprocess.STDOUT)
@@ -200,7 +257,7 @@ def main(argv=None) -> int:
             clock.spin_for(a.sample_s)
             cpu = ps.cpu_times()
             samples.append(Sample(time.monotonic() - started, clock.sim_s, ps.memory_info().rss / 1e6,
-                                  _anon_mb(proc.pid), cpu.user + cpu.system))
+                                  _anon_mb(proc.pid), cpu.user + cpu.system, *_probe_mb(probe)))
             s = samples[-1]
             print(f"  {s.wall_s / 60:6.2f} min  sim {s.sim_s:9.3f} s  RSS {s.rss_mb:7.1f} MB  "
                   f"anon {s.anon_mb:7.1f} MB  CPU {s.cpu_s:8.1f} s", flush=True)
@@ -221,4 +278,6 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
+    if sys.argv[1:2] == ["--node-probe"]:
+        _node_with_probe(sys.argv[2:])
     sys.exit(main())
