@@ -22,11 +22,17 @@ from .messages import clock_message, scenario_yaml, stamp_ns, wire_messages
 
 CONNECT_TIMEOUT_S = 1.0  # rerun=connect: how long the start waits to see a viewer listen
 # rerun=save alone (no viewer waits for the picture): the view is logged in batches of this many
-# track snapshots (0.1 s of sim time at the default 2 kHz), each batch one rerun chunk per entity.
+# track snapshots (0.5 s of sim time at the default 2 kHz), each batch one rerun chunk per entity.
 # rerun-sdk 0.41's file sink keeps every chunk's entry of the .rrd footer in memory until the file
-# is closed (about 1 kB each, growing with the run: docs/performance.md); the live modes keep the
-# sink's small default batches, which a viewer shows with less delay.
-SAVE_BATCH_FRAMES = 200
+# is closed, and the allocator keeps more per chunk besides: the node's memory grows with the
+# number of chunks, not with the data (docs/performance.md, "Memory over a long run"). Fewer,
+# larger batches cost a fixed amount instead (the pending snapshots, about 5 MB). The live modes
+# keep the sink's small default batches, which a viewer shows with less delay.
+SAVE_BATCH_FRAMES = 1000
+# The recording's MCAP chunks (uncompressed bytes). The writer keeps each chunk's index (about
+# 1.5 kB with the node's channels) for the summary until the file is closed: 4 MiB chunks keep a
+# quarter of the 1 MiB default's. A SIGKILL still loses at most record_flush_interval_s.
+RECORD_CHUNK_BYTES = 4 << 20
 
 
 @dataclass(frozen=True)
@@ -196,7 +202,7 @@ class NodeOutputs:
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
             return Recorder(path, self.builder.topic_types(), self.builder.qos(), scenario_yaml(sim),
-                            topics=topics, compression=s.record_compression,
+                            topics=topics, compression=s.record_compression, chunk_size=RECORD_CHUNK_BYTES,
                             split_size_bytes=int(split_mb * 1e6) if split_mb > 0 else None,
                             split_duration_s=split_s if split_s > 0 else None,
                             flush_interval_s=float(s.record_flush_interval_s), attachments=attachments)
