@@ -9,36 +9,19 @@ import time
 
 import numpy as np
 import pytest
-from recording_helpers import RAILSIM, REPO, run_railsim, start_replay, synthetic_file
+from recording_helpers import (FLOAT_S, RAILSIM, REPO, SPIN_S, ReplayControl, SteppedClock, run_railsim,
+                               start_replay, synthetic_file)
 
 from railsim_node.recording import Recording
-from railsim_node.recording.player import Player, PlayOptions, WallClock, open_recordings
+from railsim_node.recording.player import Player, PlayOptions, open_recordings
 
 # Timing is checked on a clock the test drives (SteppedClock), so it holds on a loaded machine as on
-# a fast one: a timed wait passes its whole timeout (at least SPIN_S, as a real one takes some time),
-# one turn of the busy wait SPIN_S. Every message
-# is then published at its due time anchor + (log_time - start) / rate, never before it and at most
-# one turn after; a player held up for HOLD_S (a descheduled process) publishes what fell due meanwhile
-# at once, in order, and the next message on time again.
-SPIN_S = 1e-4
+# a fast one. Every message is then published at its due time anchor + (log_time - start) / rate,
+# never before it and at most one turn of the busy wait (SPIN_S) after; a player held up for HOLD_S
+# (a descheduled process) publishes what fell due meanwhile at once, in order, and the next message
+# on time again.
 HOLD_S = 0.0255  # off the messages' 1 ms grid, so each is clearly before or after the hold's end
 HELD_AFTER = 40  # published messages before the hold
-FLOAT_S = 1e-9  # rounding of the clock's sums
-
-
-class SteppedClock(WallClock):
-    def __init__(self):
-        self.t = 0.0
-
-    def now(self) -> float:
-        return self.t
-
-    def wait(self, cond, timeout) -> None:
-        assert timeout is not None, "an untimed wait: nothing in these tests pauses the player"
-        self.t += max(timeout, SPIN_S)
-
-    def spin(self) -> None:
-        self.t += SPIN_S
 
 
 def _play(ros, paths, clock=None, on_publish=None, **opts):
@@ -97,33 +80,43 @@ def test_selection_offset_duration_loop(ros, tmp_path):
     assert {m.topic for m, _ in pub} == {"/clock"} and len(pub) == 10
     pub, _, _ = _play(ros, [path], rate=50.0, topics=["/f"], start_offset_s=0.05, playback_duration_s=0.02)
     assert [m.log_time for m, _ in pub] == list(range(50_000_000, 70_000_001, 1_000_000))
-    # loop: stop it from another thread after a few rounds
+    # loop: stopped after a few rounds (on a clock the test drives: no waiting, no polling)
     done = []
+
+    def record(m, _t):
+        done.append(m.log_time)
+        if len(done) == 350:
+            player.stop()
     player = Player([Recording(path)], ros.node, PlayOptions(rate=100.0, topics=["/f"], loop=True),
-                    on_publish=lambda m, t: done.append(m.log_time))
-    th = threading.Thread(target=player.run)
-    th.start()
-    while len(done) < 350:
-        time.sleep(0.01)
-    player.stop()
-    th.join(5)
-    assert done[:100] == done[100:200] == done[200:300] == sorted(done[:100])
+                    on_publish=record, clock=SteppedClock())
+    stats = player.run()
+    assert len(done) == 350 and stats.loops == 3  # nothing published after the stop
+    assert done[:100] == done[100:200] == done[200:300] == sorted(done[:100]) == done[300:] + done[50:100]
 
 
 def test_pause_step_resume(ros, tmp_path):
+    """Checked where the paused player waits with nothing to do (SteppedClock.until_idle), not
+    after a fixed sleep: each step has published exactly one message by then."""
     path = synthetic_file(tmp_path / "p.mcap", n=20, spacing_ns=1_000_000)
     got = []
+    clock = SteppedClock(pausable=True)
     player = Player([Recording(path)], ros.node, PlayOptions(start_paused=True, topics=["/f"]),
-                    on_publish=lambda m, t: got.append(m.log_time))
+                    on_publish=lambda m, t: got.append(m.log_time), clock=clock)
     th = threading.Thread(target=player.run)
     th.start()
-    time.sleep(0.2)
-    assert got == []
-    assert player.step() and player.step()
-    time.sleep(0.2)
-    assert got == [0, 1_000_000]
-    assert player.resume()
-    th.join(5)
+    try:
+        assert clock.until_idle(1)
+        assert got == []
+        assert player.step() and clock.until_idle(2)
+        assert got == [0]
+        assert player.step() and clock.until_idle(3)
+        assert got == [0, 1_000_000]
+        assert player.resume()
+        th.join(20)
+        assert not th.is_alive()
+    finally:
+        player.stop()
+        th.join(5)
     assert got == [i * 1_000_000 for i in range(20)]
 
 
@@ -156,28 +149,20 @@ def test_replay_publishes_the_file_bytes_in_order(ros, ros_env, offline_file):
 def test_replay_clock_and_services(ros, ros_env, tmp_path):
     from rosgraph_msgs.msg import Clock
     from rclpy.qos import QoSProfile, ReliabilityPolicy
-    from std_srvs.srv import Trigger
     path = synthetic_file(tmp_path / "c.mcap", n=200, spacing_ns=1_000_000)  # 0.2 s
     clocks, forces = [], []
     ros.node.create_subscription(Clock, "/clock", lambda m: clocks.append(m.clock.sec * 10**9 + m.clock.nanosec),
                                  QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT))
     got = ros.subscribe_raw({"/f": "geometry_msgs/msg/WrenchStamped"})
+    control = ReplayControl(ros)  # after the subscriptions: its handshake stands for their matching
     proc = _replay_proc(ros_env[1], path, "--clock", "100", "--start-paused", "--quiet")
     try:
-        client = {n: ros.node.create_client(Trigger, f"/railsim_replay/{n}") for n in ("play_next", "resume")}
-        assert client["play_next"].wait_for_service(timeout_sec=20)
-
-        def call(name):
-            fut = client[name].call_async(Trigger.Request())
-            assert ros.spin_until(fut.done, 10)
-            return fut.result()
+        assert control.handshake(), proc.poll()
         assert ros.spin_until(lambda: len(clocks) >= 5, 20)  # /clock published while paused
         assert set(clocks) == {0}
-        assert ros.spin_until(lambda: ros.node.count_subscribers("/f") >= 0 and ros.node.count_publishers("/f") > 0, 10)
-        time.sleep(1.0)  # discovery of the /f subscription on the replay side
-        assert call("play_next").success
+        assert control.trigger("play_next").success
         assert ros.spin_until(lambda: len(got["/f"]) == 1, 10)
-        assert call("resume").success
+        assert control.trigger("resume").success
         assert ros.spin_until(lambda: proc.poll() is not None, 30)
         ros.spin_until(lambda: len(got["/f"]) == 200, 5)
         assert len(got["/f"]) == 200 and proc.returncode == 0

@@ -18,7 +18,7 @@ import sys
 import time
 
 import pytest
-from recording_helpers import RAILSIM, REPO, synthetic_file
+from recording_helpers import FLOAT_S, RAILSIM, REPO, SPIN_S, ReplayControl, SteppedClock, synthetic_file
 
 from railsim_node.cli import main as railsim_main
 from railsim_node.recording import Recording
@@ -63,64 +63,10 @@ def _file_bytes(path, topic):
     return [m.data for m in Recording(path).messages() if m.topic == topic]
 
 
-class _Control:
-    """Clients of the player's services, each made once and before the replay starts, the
-    is_paused client last: once the replay has answered on it (the handshake of the module
-    docstring), its services have matched every client's reply reader too, so no answer is lost
-    (rmw_fastrtps drops the response to a client whose reply reader the server has not matched
-    yet: "failed to send response (timeout)")."""
-
-    def __init__(self, ros):
-        from rcl_interfaces.srv import GetParameters, SetParameters
-        from std_srvs.srv import Trigger
-        self.ros = ros
-        types = {**{n: Trigger for n in ("pause", "resume", "toggle_paused", "play_next", "stop")},
-                 **{n: SetParameters for n in ("set_rate", "seek", "burst", "set_parameters")},
-                 "get_rate": GetParameters, "get_parameters": GetParameters, "is_paused": Trigger}
-        self.clients = {n: (t, ros.node.create_client(t, f"/railsim_replay/{n}")) for n, t in types.items()}
-
-    def handshake(self, timeout: float = 60.0) -> bool:
-        """True once the replay answered ~/is_paused (asked again while an answer is lost: it is
-        the one call without an effect)."""
-        end = time.monotonic() + timeout
-        for _t, client in self.clients.values():
-            if not client.wait_for_service(timeout_sec=max(end - time.monotonic(), 0.0)):
-                return False
-        srv_type, client = self.clients["is_paused"]
-        while time.monotonic() < end:
-            future = client.call_async(srv_type.Request())
-            if self.ros.spin_until(future.done, 2.0):
-                return True
-        return False
-
-    def call(self, name, request=None):
-        srv_type, client = self.clients[name]
-        future = client.call_async(request if request is not None else srv_type.Request())
-        assert self.ros.spin_until(future.done, 20), f"~/{name} did not answer"
-        return future.result()
-
-    def trigger(self, name):
-        return self.call(name)
-
-    def set(self, service, name, value):
-        """Call a SetParameters-typed player service with its one argument; (successful, reason)."""
-        from rcl_interfaces.srv import SetParameters
-        from rclpy.parameter import Parameter
-        result = self.call(service, SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])).results[0]
-        return result.successful, result.reason
-
-    def rate(self):
-        from rcl_interfaces.srv import GetParameters
-        rate = self.call("get_rate", GetParameters.Request(names=["rate"])).values[0].double_value
-        param = self.call("get_parameters", GetParameters.Request(names=["rate"])).values[0].double_value
-        assert rate == param  # ~/get_rate and the node parameter are one state
-        return rate
-
-
 def _start(ros, env, path, *args):
     """`railsim replay --start-paused path *args`, after the probe's subscriptions and clients
     exist; returns (process, _Control) once the handshake is done."""
-    control = _Control(ros)
+    control = ReplayControl(ros)
     proc = subprocess.Popen([RAILSIM, "replay", str(path), "--start-paused", *map(str, args)], cwd=REPO, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     if not control.handshake():
@@ -340,7 +286,6 @@ def test_sigterm_ends_a_wait_without_timeout(ros, ros_env, tmp_path, replays):
 
 # -- services: is_paused, get_rate / set_rate, burst, play_next, seek, stop -------------------
 def test_player_services(ros, ros_env, tmp_path, replays):
-    import numpy as np
     from rcl_interfaces.srv import SetParameters
     from rclpy.parameter import Parameter
     path = synthetic_file(tmp_path / "s.mcap", n=100, spacing_ns=1_000_000)  # /f at 0..99 ms
@@ -375,23 +320,65 @@ def test_player_services(ros, ros_env, tmp_path, replays):
     assert ctl.set("burst", "num_messages", 0) == (True, "10")
     assert ros.spin_until(lambda: len(got["/f"]) == 119, 10) and received()[-10:] == list(range(90, 100))
 
-    # The rate through the node parameter (`ros2 param set`), then one timed pass from the start.
+    # The rate through the node parameter (`ros2 param set`), then one pass from the start: whole,
+    # in order, and not sooner than 99 ms of recording take at rate 0.25 (the player is never early,
+    # and perf_counter is the one monotonic clock of the machine, in both processes). How exactly
+    # the rate spaces the messages is checked on a clock the test drives, in
+    # test_rate_parameter_spaces_the_messages: a wall-clock span would depend on the machine's load.
     assert ctl.set("seek", "time_ns", 0)[0]
     ok = ctl.call("set_parameters", SetParameters.Request(
         parameters=[Parameter("rate", value=0.25).to_parameter_msg()])).results[0].successful
     assert ok and ctl.rate() == 0.25
     got["/f"].clear()
+    resumed = time.perf_counter()
     assert ctl.trigger("resume").success and ctl.trigger("is_paused").success is False
     assert ros.spin_until(lambda: len(got["/f"]) >= 100, 20)
     first_pass = got["/f"][:100]
     assert [data.index(b) for b, _ in first_pass] == list(range(100))
-    span = first_pass[-1][1] - first_pass[0][1]
-    # 99 ms of recording at rate 0.25: 0.396 s; 10 % tolerance for two processes on a loaded machine
-    assert abs(span - 0.396) < 0.04, span
-    spacing = np.diff([t for _, t in first_pass])
-    assert abs(np.median(spacing) - 0.004) < 0.001, np.median(spacing)
+    assert first_pass[-1][1] - resumed >= 0.099 / 0.25
     assert ctl.trigger("stop").success  # --loop: only stop ends it
     _finish(ros, proc)
+
+
+def test_rate_parameter_spaces_the_messages(ros, tmp_path):
+    """The replay's services and `rate` parameter (commands/replay.py) on a node in this process,
+    its player on a clock the test drives (SteppedClock): the rate set through ~/set_parameters
+    spaces one pass exactly, 1 ms of recording per 4 ms at rate 0.25, whatever the machine's load."""
+    import threading
+
+    import numpy as np
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    from railsim_node.commands import replay
+    path = synthetic_file(tmp_path / "r.mcap", n=100, spacing_ns=1_000_000)  # /f at 0..99 ms
+    node = ros.rclpy.create_node(replay.NODE_NAME, context=ros.ctx)
+    published = []
+    clock = SteppedClock(pausable=True)
+    player = Player([Recording(path)], node, PlayOptions(topics=["/f"], start_paused=True),
+                    on_publish=lambda m, t: published.append((m.log_time, t)), clock=clock)
+    replay._declare_rate(node, player)
+    replay._services(node, player)
+    ros.executor.add_node(node)
+    ctl = ReplayControl(ros)
+    playing = threading.Thread(target=player.run)
+    playing.start()
+    try:
+        assert ctl.handshake()
+        ok = ctl.call("set_parameters", SetParameters.Request(
+            parameters=[Parameter("rate", value=0.25).to_parameter_msg()])).results[0].successful
+        assert ok and ctl.rate() == 0.25 and published == []  # paused: nothing yet
+        assert ctl.trigger("resume").success
+        assert ros.spin_until(lambda: not playing.is_alive(), 20)  # no --loop: the pass ends the run
+    finally:
+        player.stop()
+        playing.join(10)
+        ros.executor.remove_node(node)
+        node.destroy_node()
+    assert [log for log, _ in published] == [i * 1_000_000 for i in range(100)]
+    wall = np.array([t for _, t in published])
+    due = wall[0] + np.arange(100) * 0.004  # the first message is due at the resume
+    assert np.all(wall >= due - FLOAT_S) and np.all(wall - due <= SPIN_S + FLOAT_S), (wall - due).max()
 
 
 # -- bad values: one line naming the option and its range, exit 2 -----------------------------
