@@ -216,18 +216,32 @@ def test_bad_files_get_a_one_line_error(tmp_path, offline_file, ros_env):
         assert len(lines) == 1 and needle in lines[0] and lines[0].startswith("railsim replay: error:"), p.stderr
 
 
-def test_keys_in_a_terminal(ros_env, tmp_path):
-    """Space pauses and resumes, q quits (stdin a terminal: a pty)."""
+def test_keys_in_a_terminal(ros, ros_env, tmp_path):
+    """Space resumes and pauses, q quits (stdin a terminal: a pty). Each key waits for an event:
+    the terminal in cbreak mode, a message received, the replay's answer line."""
     import os
     import pty
+    import termios
     path = synthetic_file(tmp_path / "k.mcap", n=300, spacing_ns=10_000_000)  # 3 s
+    got = ros.subscribe_raw({"/f": "geometry_msgs/msg/WrenchStamped"})
+    control = ReplayControl(ros)  # after the subscription: its handshake stands for the matching
     master, slave = pty.openpty()
-    proc = subprocess.Popen([RAILSIM, "replay", str(path)], cwd=REPO, env=ros_env[1], stdin=slave,
+    proc = subprocess.Popen([RAILSIM, "replay", str(path), "--start-paused"], cwd=REPO, env=ros_env[1], stdin=slave,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     os.close(slave)
     try:
-        assert "railsim replay:" in proc.stderr.readline()  # the start line: playing
-        time.sleep(0.5)
+        assert "paused" in proc.stderr.readline()  # the start line
+        assert control.handshake(), proc.poll()
+        # Keys typed before the replay's key thread put the terminal in cbreak mode are discarded
+        # (tty.setcbreak flushes pending input): wait for that mode (the termios of a pty's master
+        # are its terminal's).
+        deadline = time.monotonic() + 20
+        while termios.tcgetattr(master)[3] & termios.ICANON and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert not termios.tcgetattr(master)[3] & termios.ICANON, "the replay never read keys"
+        os.write(master, b" ")
+        assert proc.stderr.readline().strip() == "playing"
+        assert ros.spin_until(lambda: len(got["/f"]) > 0, 20)
         os.write(master, b" ")
         assert proc.stderr.readline().strip() == "paused"
         os.write(master, b" ")
