@@ -7,7 +7,7 @@ import re
 import signal
 
 import pytest
-from recording_helpers import run_railsim, start_replay
+from recording_helpers import node_handshake, run_railsim, start_replay
 
 from railsim_node.recording import Recording
 
@@ -58,16 +58,18 @@ def test_round_trip_live_file_offline_replay(ros, ros_env, node_processes, tmp_p
     path = tmp_path / "live.mcap"
     node = node_processes(dict(NODE, record_path=str(path), start_paused=True))
     assert ros.wait_for_publishers(list(types)), node.log()
-    ros.spin_for(0.5)  # let the reliable readers match before the first sample
+    assert node_handshake(ros), node.log()  # the reliable readers matched before the first sample
     from std_srvs.srv import Trigger
     assert ros.call(Trigger, "/railsim_node/resume").success
     assert node.wait(60) == 0, node.log()
-    ros.spin_for(1.0)
     rec = Recording(path)
     assert rec.complete
     in_file = _by_topic(rec)
     reliable = [t for t in types if t != "/clock"]  # /clock is best effort, depth 1 (ROS convention)
-    _received_equals_file(got, in_file, reliable, startup={"/diagnostics"})
+    # The node waited for the acknowledgements before it exited: all is here, to be taken in
+    startup = {"/diagnostics"}  # its first message may go out before the readers match
+    ros.spin_until(lambda: all(len(got[t]) >= len(in_file.get(t, ())) - (t in startup) for t in reliable), 20)
+    _received_equals_file(got, in_file, reliable, startup=startup)
     assert {d for d, _ in got["/clock"]} <= set(in_file["/clock"])
     stamps = [m.log_time for m in rec.messages([SAMPLE_TOPIC])]
     assert stamps == [k * NS // 2000 for k in range(1, 41)]  # no sample lost or repeated
