@@ -87,6 +87,28 @@ class Probe:
     def spin_for(self, seconds: float) -> None:
         self.spin_until(lambda: False, seconds)
 
+    def answers(self, client, srv_type, end: float) -> bool:
+        """Call a service without an effect until it answers (an answer is lost while the server
+        has not matched the client's reply reader yet) or time.monotonic() passes `end`."""
+        while time.monotonic() < end:
+            future = client.call_async(srv_type.Request())
+            if self.spin_until(future.done, 2.0):
+                return True
+        return False
+
+    def handshake(self, node: str = "/railsim_node", timeout: float = 60.0) -> bool:
+        """True once `node` answered a client made now, after this probe's subscriptions (on its
+        effect-free ~/list_parameters): DDS announces a participant's readers in order on one
+        reliable channel, so `node` has then matched those subscriptions too, and nothing it
+        publishes from now on goes unheard. Instead of a fixed wait for the readers to match."""
+        from rcl_interfaces.srv import ListParameters
+        client = self.node.create_client(ListParameters, f"{node}/list_parameters")
+        try:
+            return client.wait_for_service(timeout_sec=timeout) and self.answers(client, ListParameters,
+                                                                                   time.monotonic() + timeout)
+        finally:
+            self.node.destroy_client(client)
+
     def wait_for_publishers(self, topics, timeout: float = 20.0) -> bool:
         return self.spin_until(lambda: all(self.node.count_publishers(t) > 0 for t in topics), timeout)
 

@@ -94,29 +94,6 @@ def synthetic_file(path: Path, n: int = 100, spacing_ns: int = 10_000_000, **rec
     return path
 
 
-def answers(ros, client, srv_type, end: float) -> bool:
-    """Call a service without an effect until it answers (an answer can be lost while the server
-    has not matched the client's reply reader yet) or time.monotonic() passes `end`."""
-    while time.monotonic() < end:
-        future = client.call_async(srv_type.Request())
-        if ros.spin_until(future.done, 2.0):
-            return True
-    return False
-
-
-def node_handshake(ros, node: str = "/railsim_node", timeout: float = 60.0) -> bool:
-    """The is_paused handshake of ReplayControl with another node, on its (effect-free) parameter
-    service: True once `node` answered a client made now, after the probe's subscriptions, so
-    that it has matched those too (DDS announces a participant's readers in order)."""
-    from rcl_interfaces.srv import ListParameters
-    client = ros.node.create_client(ListParameters, f"{node}/list_parameters")
-    try:
-        return client.wait_for_service(timeout_sec=timeout) and answers(ros, client, ListParameters,
-                                                                         time.monotonic() + timeout)
-    finally:
-        ros.node.destroy_client(client)
-
-
 class ReplayControl:
     """Clients of `railsim replay`'s services (node railsim_replay), each made once and after the
     probe's subscriptions, the is_paused client last: once the replay has answered on it (the handshake of the module
@@ -141,7 +118,7 @@ class ReplayControl:
             if not client.wait_for_service(timeout_sec=max(end - time.monotonic(), 0.0)):
                 return False
         srv_type, client = self.clients["is_paused"]
-        return answers(self.ros, client, srv_type, end)
+        return self.ros.answers(client, srv_type, end)
 
     def call(self, name, request=None):
         srv_type, client = self.clients[name]

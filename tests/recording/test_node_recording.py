@@ -7,7 +7,7 @@ import re
 import signal
 
 import pytest
-from recording_helpers import node_handshake, run_railsim, start_replay
+from recording_helpers import run_railsim, start_replay
 
 from railsim_node.recording import Recording
 
@@ -58,7 +58,7 @@ def test_round_trip_live_file_offline_replay(ros, ros_env, node_processes, tmp_p
     path = tmp_path / "live.mcap"
     node = node_processes(dict(NODE, record_path=str(path), start_paused=True))
     assert ros.wait_for_publishers(list(types)), node.log()
-    assert node_handshake(ros), node.log()  # the reliable readers matched before the first sample
+    assert ros.handshake(), node.log()  # the reliable readers matched before the first sample
     from std_srvs.srv import Trigger
     assert ros.call(Trigger, "/railsim_node/resume").success
     assert node.wait(60) == 0, node.log()

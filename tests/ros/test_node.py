@@ -39,18 +39,21 @@ def test_every_sample_once_in_order_with_clock(probe, start_node, builder):
                                                    "/railsim/markers", "/railsim/track/rail_profile",
                                                    "/railsim/track/sleeper_profile")]
     assert probe.wait_for_publishers(list(types)), node.log()
-    probe.spin_for(0.5)  # let the reliable readers match
+    assert probe.handshake(), node.log()  # the reliable readers matched
     assert probe.trigger("resume").success
     assert node.wait(60) == 0, node.log()
-    probe.spin_for(1.0)
     got = probe.received
     n_expected = int(round(FAST["duration_s"] * FAST["output_rate_hz"]))  # 40
+    n_fields = int(round(FAST["duration_s"] * FAST["field_rate_hz"]))  # 10
+    # the node waited for the acknowledgements before it exited: all is here, to be taken in
+    probe.spin_until(lambda: all(len(got.get(t, ())) >= n_expected for t in sample_topics) and all(
+        len(got.get(t, ())) >= n_fields for t in ("/railsim/track/rail_profile", "/railsim/track/sleeper_profile"))
+        and got.get("/diagnostics") and _diag(got["/diagnostics"][-1])["state"] == "done", 20)
     for topic in sample_topics:
         stamps = [_stamp(m) for m in got[topic]]
         assert len(stamps) == n_expected, (topic, len(stamps))
         # exactly the sample grid k / rate, k = 1..n: none lost, none repeated, in order
         assert stamps == [k * NS // int(FAST["output_rate_hz"]) for k in range(1, n_expected + 1)], topic
-    n_fields = int(round(FAST["duration_s"] * FAST["field_rate_hz"]))  # 10
     for topic in ("/railsim/track/rail_profile", "/railsim/track/sleeper_profile"):
         stamps = [_stamp(m) for m in got[topic]]
         assert len(stamps) == n_fields and stamps == sorted(set(stamps)), (topic, stamps)
@@ -80,7 +83,7 @@ def test_real_time_factor_is_followed(probe, start_node):
     rtf, duration = 0.01, 0.01
     node = start_node(start_paused=True, real_time_factor=rtf, duration_s=duration)
     assert probe.wait_for_publishers(["/diagnostics"]), node.log()
-    probe.spin_for(0.3)
+    assert probe.handshake(), node.log()
     t0 = time.monotonic()
     assert probe.trigger("resume").success
     assert probe.spin_until(lambda: seen and seen[-1][1]["state"] == "done", 30), node.log()
@@ -104,7 +107,7 @@ def test_behind_runs_at_best_rate_and_says_so_once(probe, start_node, builder):
     rate_hz = 200.0  # a chunk's burst stays far below the topics' depth (1000) on a much faster machine too
     node = start_node(real_time_factor=1000.0, duration_s=0.0, output_rate_hz=rate_hz, start_paused=True)
     assert probe.wait_for_publishers([SAMPLE_TOPIC, "/diagnostics"]), node.log()
-    probe.spin_for(0.5)
+    assert probe.handshake(), node.log()
     assert probe.trigger("resume").success
     assert probe.spin_until(lambda: "cannot keep up" in node.log(), 60), node.log()
     said_at = len(diags)
@@ -147,7 +150,7 @@ def test_stays_up_after_duration_when_asked(probe, start_node):
     probe.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: seen.append(_diag(m)), 50)
     node = start_node(duration_s=0.002, exit_on_done=False, start_paused=True)
     assert probe.wait_for_publishers(["/diagnostics"]), node.log()
-    probe.spin_for(0.5)  # the reader matches before the (short) run
+    assert probe.handshake(), node.log()  # the reader matched before the (short) run
     assert probe.trigger("resume").success
     assert probe.spin_until(lambda: seen and seen[-1]["state"] == "done", 30), node.log()
     probe.spin_for(1.0)
@@ -169,7 +172,7 @@ def test_services_pause_step_resume_reset(probe, start_node, builder):
     rtf, period = 0.01, 0.1  # one chunk = 1 ms of sim time = 2 samples at 2 kHz
     node = start_node(start_paused=True, real_time_factor=rtf, chunk_period_s=period, duration_s=0.0)
     assert probe.wait_for_publishers([SAMPLE_TOPIC, "/clock"]), node.log()
-    probe.spin_for(0.5)
+    assert probe.handshake(), node.log()
     assert not probe.trigger("pause").success  # already paused
     r = probe.trigger("step")
     assert r.success, r.message
