@@ -274,9 +274,11 @@ class Player:
             self._burst_limit = num_messages if num_messages > 0 else math.inf
             self._burst_taken = self._burst_published = 0
             self._cond.notify_all()
+            # A seek not yet taken by the playback thread (one just before this burst) moves the
+            # position first: until then, being at the end is the old position's.
             self._cond.wait_for(lambda: self._burst_published == self._burst_taken and (
-                self._burst_taken >= self._burst_limit or self._at_end or self._finished
-                or self._stopped or not self._paused))
+                self._finished or self._stopped or (self._seek_ns is None and (
+                    self._burst_taken >= self._burst_limit or self._at_end or not self._paused))))
             self._burst_limit = 0
             return self._burst_published
 

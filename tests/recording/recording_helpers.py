@@ -31,6 +31,7 @@ class SteppedClock:
         self.pausable = pausable
         self.idle_waits = 0  # untimed waits begun: the player paused, with nothing more to do
         self._idle = threading.Condition()
+        self._gate: tuple[threading.Event, threading.Event] | None = None
 
     def now(self) -> float:
         return self.t
@@ -42,8 +43,21 @@ class SteppedClock:
                 self.idle_waits += 1
                 self._idle.notify_all()
             cond.wait()
+            if self._gate is not None:  # hold_next_wake: let others in before the player goes on
+                held, self._gate = self._gate, None
+                cond.release()
+                held[0].set()
+                held[1].wait()
+                cond.acquire()
             return
         self.t += max(timeout, SPIN_S)
+
+    def hold_next_wake(self) -> tuple[threading.Event, threading.Event]:
+        """The next untimed wait, once woken, lets go of the player's lock and holds the player
+        until the second event is set (the first is set when it holds): what a caller does then
+        comes before the player acts on the call that woke it."""
+        self._gate = (threading.Event(), threading.Event())
+        return self._gate
 
     def until_idle(self, count: int, timeout: float = 20.0) -> bool:
         """Wait until the player has begun its count-th untimed wait (paused, all done before it).

@@ -94,9 +94,9 @@ def test_selection_offset_duration_loop(ros, tmp_path):
     assert done[:100] == done[100:200] == done[200:300] == sorted(done[:100]) == done[300:] + done[50:100]
 
 
-def test_pause_step_resume(ros, tmp_path):
-    """Checked where the paused player waits with nothing to do (SteppedClock.until_idle), not
-    after a fixed sleep: each step has published exactly one message by then."""
+def _paused_player(ros, tmp_path):
+    """A player started paused over 20 /f messages 1 ms apart, on a SteppedClock, running in a
+    thread: (player, clock, the log times it published, the thread)."""
     path = synthetic_file(tmp_path / "p.mcap", n=20, spacing_ns=1_000_000)
     got = []
     clock = SteppedClock(pausable=True)
@@ -104,6 +104,13 @@ def test_pause_step_resume(ros, tmp_path):
                     on_publish=lambda m, t: got.append(m.log_time), clock=clock)
     th = threading.Thread(target=player.run)
     th.start()
+    return player, clock, got, th
+
+
+def test_pause_step_resume(ros, tmp_path):
+    """Checked where the paused player waits with nothing to do (SteppedClock.until_idle), not
+    after a fixed sleep: each step has published exactly one message by then."""
+    player, clock, got, th = _paused_player(ros, tmp_path)
     try:
         assert clock.until_idle(1)
         assert got == []
@@ -118,6 +125,30 @@ def test_pause_step_resume(ros, tmp_path):
         player.stop()
         th.join(5)
     assert got == [i * 1_000_000 for i in range(20)]
+
+
+def test_burst_right_after_a_seek_at_the_end(ros, tmp_path):
+    """Paused at the end, a seek and at once a burst, before the playback thread has taken the
+    seek (SteppedClock.hold_next_wake holds it): the burst plays from the new position, as when
+    the thread is quicker (test_player_services met this race on one core)."""
+    player, clock, got, th = _paused_player(ros, tmp_path)
+    try:
+        assert clock.until_idle(1) and player.burst(0) == 20 and clock.until_idle(2)  # paused at the end
+        held, go_on = clock.hold_next_wake()
+        assert player.seek(15_000_000) == 15_000_000
+        assert held.wait(20)  # woken by the seek, not yet acting on it
+        burst = []
+        asking = threading.Thread(target=lambda: burst.append(player.burst(0)))
+        asking.start()
+        deadline = time.monotonic() + 20  # until the burst waits (or, wrongly, has returned)
+        while asking.is_alive() and not player._burst_limit and time.monotonic() < deadline:
+            time.sleep(0.001)
+        go_on.set()
+        asking.join(20)
+        assert burst == [5] and got[20:] == [i * 1_000_000 for i in range(15, 20)], (burst, got[20:])
+    finally:
+        player.stop()
+        th.join(5)
 
 
 def _replay_proc(env, *args):
