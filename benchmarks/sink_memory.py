@@ -10,9 +10,9 @@ memory (RssAnon) from the second simulated second on and its slope per simulated
 many chunks the file got per simulated second (.rrd messages, or MCAP chunks) and the growth per
 chunk. Beside it, to tell the components apart: the Python heap (tracemalloc, numpy's buffers
 included; --tracemalloc, it slows the run), glibc's heap (mallinfo2: Python's large objects, rclpy,
-the C++ of Fast DDS) and the rest of the anonymous memory (mimalloc: rerun's Rust side and pyarrow).
---no-footer: the .rrd without rerun's footer (`FileSink(write_footer=False)`), to tell the footer's
-share apart.
+the C++ of Fast DDS) and the rest of the anonymous memory (mimalloc: rerun's Rust side and pyarrow;
+Python's small-object arenas). --no-footer: the .rrd without rerun's footer
+(`FileSink(write_footer=False)`), to tell the footer's share apart.
 """
 
 from __future__ import annotations
@@ -141,7 +141,7 @@ def main(argv=None) -> int:
               f"sim time, {per_s['anon']:+.4f} MB per simulated second; {chunks_per_s:.0f} chunks per simulated "
               f"second, {per_s['anon'] / chunks_per_s * 1e6:+.0f} B per chunk; {cpu_per_s:.2f} s of CPU per "
               f"simulated second")
-        print(f"  of which per simulated second: glibc heap {per_s['glibc']:+.4f} MB, the rest (mimalloc) "
+        print(f"  of which per simulated second: glibc heap {per_s['glibc']:+.4f} MB, the rest (mimalloc, Python's small objects) "
               f"{per_s['rest']:+.4f} MB; Python heap (tracemalloc) {per_s['python']:+.4f} MB")
     return 0
 

@@ -19,8 +19,9 @@ file checks. A leak shows as a positive RSS slope; a cost that grows with the ru
 positive CPU slope. --no-record / --no-view turn a sink off, to tell their shares apart. --heaps
 runs the node under a probe thread (this script, `--node-probe`) that reads its heaps as
 sink_memory.py does: glibc's malloc (rclpy, Fast DDS, Python's large objects), the rest of the
-anonymous memory (mimalloc: rerun and pyarrow) and, with --tracemalloc (slower), the Python heap
-and, every minute, where it grew since the first minute (python_growth.txt beside the files).
+anonymous memory (mimalloc: rerun and pyarrow; Python's small-object arenas) and, with
+--tracemalloc (slower), the Python heap and, every minute, where it grew since the first minute
+(python_growth.txt beside the files).
 Exit code 0 when the files are complete and consistent, 1 otherwise.
 """
 
@@ -202,7 +203,7 @@ def _report(samples: list[Sample], settle_s: float) -> None:
     if np.isfinite(glibc).all():
         python = np.array([s.python_mb for s in window])
         print(f"  per simulated second: glibc heap {glibc[0]:.1f} -> {glibc[-1]:.1f} MB, {_slope(sim, glibc):+.4f} MB/s;"
-              f" the rest (mimalloc) {_slope(sim, anon - glibc):+.4f} MB/s; Python heap "
+              f" the rest (mimalloc, Python's small objects) {_slope(sim, anon - glibc):+.4f} MB/s; Python heap "
               f"{_slope(sim, python) if np.isfinite(python).all() else float('nan'):+.4f} MB/s")
     print(f"CPU per simulated second: {minute('first'):.2f} s first minute, {minute('last'):.2f} s last minute, "
           f"{(cpu[-1] - cpu[0]) / (sim[-1] - sim[0]):.2f} s over the window, "
