@@ -49,6 +49,7 @@ NODE = Path(sys.executable).with_name("railsim-node")
 RERUN = Path(sys.executable).with_name("rerun")
 DDS_PROFILE = REPO / "msgs_config" / "fastdds_localhost.xml"
 STOP_TIMEOUT_S = 60.0
+VERIFY_TIMEOUT_S = 1800.0  # `rerun rrd verify` of a 30-minute soak's .rrd: about 30 CPU minutes here
 TOP_EVERY_S = 60.0  # --tracemalloc: how often the probe writes where the Python heap grew
 
 
@@ -225,7 +226,13 @@ def _check_mcap(path: Path) -> bool:
 
 
 def _check_rrd(path: Path) -> bool:
-    r = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=1800)
+    try:
+        r = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True,
+                           timeout=VERIFY_TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        print(f"RRD {path}: {path.stat().st_size / 1e6:.1f} MB, `rerun rrd verify` did not finish within "
+              f"{VERIFY_TIMEOUT_S:g} s: not verified")
+        return False
     print(f"RRD {path}: {path.stat().st_size / 1e6:.1f} MB, `rerun rrd verify` exit {r.returncode}"
           + (f": {(r.stdout + r.stderr).strip().splitlines()[-1]}" if r.returncode else ""))
     return r.returncode == 0
