@@ -139,11 +139,6 @@ class PassageFeed:
         with self._lock:
             self._lock.wait_for(lambda: self._pending_bytes < self.max_pending_bytes or self._stop.is_set())
 
-    @property
-    def drained(self) -> bool:
-        with self._lock:
-            return self.complete and not self._pending
-
     def _add(self, msgs: list[Wire], block=None) -> None:
         with self._lock:
             self._pending.extend(msgs)
@@ -154,26 +149,34 @@ class PassageFeed:
                     self.computed_steps = int(round(float(block.probe_time_s[-1]) / self.dt_s))
 
     def _run(self) -> None:
+        """The thread. However it ends before the passage is complete (an error of any kind, even
+        one that is not an Exception), `failure` says why in one line: the player never waits
+        for messages that will not come."""
         try:
-            with passage_pool(self.workers, on_restart=self._restarted) as map_:
-                stream = self._passage.stream(map=map_)
-                try:
-                    for block, readings, _ in stream:
-                        self._add(self._messages.group(self._passage.instrument_set, block, readings), block)
-                        self.wait_for_room()
-                        if self._stop.is_set():
-                            return
-                finally:
-                    stream.close()
-            self._add(self._messages.end())
-            self.complete = True
+            self._compute()
         except SimulationError as exc:
             self.failure = f"a wheel group failed: {exc}"
         except WorkerDiedError as exc:
             self.failure = str(exc)
-        except Exception as exc:  # e.g. a file the groups cannot read: said in one line
+        except BaseException as exc:  # noqa: BLE001  (e.g. a file the groups cannot read: said in one line)
             text = str(exc).strip().splitlines()
             self.failure = text[0] if text else type(exc).__name__
+        if not self.complete and self.failure is None and not self._stop.is_set():
+            self.failure = "the passage's feed ended before its last group"
+
+    def _compute(self) -> None:
+        with passage_pool(self.workers, on_restart=self._restarted) as map_:
+            stream = self._passage.stream(map=map_)
+            try:
+                for block, readings, _ in stream:
+                    self._add(self._messages.group(self._passage.instrument_set, block, readings), block)
+                    self.wait_for_room()
+                    if self._stop.is_set():
+                        return
+            finally:
+                stream.close()
+        self._add(self._messages.end())
+        self.complete = True
 
     def _restarted(self, unfinished: int) -> None:
         self._warn(f"workers: a worker process died (killed or out of memory); rerunning {unfinished} unfinished "
@@ -284,8 +287,10 @@ class PassagePlayer:
             self.reanchor(now)
         self._factors.running(now, time.process_time(), self.sim_time_s)
         self._play(now, rtf)
-        if self.feed.drained and self.published_steps >= self.feed.computed_steps:
-            self.out.publish_wire(self.feed.take(None))  # anything stamped at the very end
+        # complete: the end messages are queued, possibly after the play caught up with the last
+        # group (a tick then has no step to publish them with): they all go out now
+        if self.feed.complete and self.published_steps >= self.feed.computed_steps:
+            self.out.publish_wire(self.feed.take(None))
             self.phase = "done"
             self.publish_diagnostics(now)
             self._log.info(f"done: the passage's {self.sim_time_s:.4f} s published ({self.stalls} stall(s))")

@@ -231,10 +231,6 @@ class _Feed:
     def complete(self) -> bool:
         return self.computed_steps == self.end_steps
 
-    @property
-    def drained(self) -> bool:
-        return self.complete and self.taken == self.end_steps
-
     def compute_factor(self, now: float) -> float:
         return self.rate
 
@@ -301,6 +297,38 @@ def test_factor_0_publishes_what_is_final_at_once_and_ends():
     feed.computed_steps = 1024
     player.tick(0.125)
     assert ended == [0] and player.out.sent == [feed.stamp(k) for k in range(1, 1025)]
+
+
+class _LateEndFeed(_Feed):
+    """Every step final, and the end message (the passage's last /clock, stamped at its end)
+    queued only later, with `complete`: the feed thread was slow in between (a loaded machine)."""
+
+    def __init__(self, end_steps: int):
+        super().__init__(end_steps, end_steps)
+        self.end_queued = self.end_taken = False
+
+    @property
+    def complete(self) -> bool:
+        return self.end_queued
+
+    def take(self, up_to_ns):
+        out = super().take(up_to_ns)
+        end_ns = self.stamp(self.end_steps)
+        if self.end_queued and not self.end_taken and (up_to_ns is None or end_ns <= up_to_ns):
+            self.end_taken = True
+            out.append(("/clock", b"end", end_ns))
+        return out
+
+
+def test_an_end_message_queued_after_the_play_caught_up_goes_out_and_the_passage_ends():
+    feed = _LateEndFeed(end_steps=1024)
+    player, ended = _player(feed, rtf=0.0)
+    player.tick(0.0)
+    assert player.published_steps == 1024 and not ended  # all published, the end not queued yet
+    feed.end_queued = True
+    player.tick(0.125)
+    assert ended == [0] and player.phase == "done"
+    assert player.out.sent == [feed.stamp(k) for k in range(1, 1025)] + [feed.stamp(1024)]
 
 
 def test_a_slow_computation_waits_for_its_lead_unless_the_buffer_is_full():
