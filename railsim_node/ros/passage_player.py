@@ -149,9 +149,8 @@ class PassageFeed:
                     self.computed_steps = int(round(float(block.probe_time_s[-1]) / self.dt_s))
 
     def _run(self) -> None:
-        """The thread. However it ends before the passage is complete (an error of any kind, even
-        one that is not an Exception), `failure` says why in one line: the player never waits
-        for messages that will not come."""
+        """The thread. Whatever error ends it (of any kind, even one that is not an Exception),
+        `failure` says in one line: the player never waits for messages that will not come."""
         try:
             self._compute()
         except SimulationError as exc:
@@ -161,8 +160,6 @@ class PassageFeed:
         except BaseException as exc:  # noqa: BLE001  (e.g. a file the groups cannot read: said in one line)
             text = str(exc).strip().splitlines()
             self.failure = text[0] if text else type(exc).__name__
-        if not self.complete and self.failure is None and not self._stop.is_set():
-            self.failure = "the passage's feed ended before its last group"
 
     def _compute(self) -> None:
         with passage_pool(self.workers, on_restart=self._restarted) as map_:
