@@ -119,7 +119,7 @@ class PassageRun:
                 finally:
                     stream.close()
         except SimulationError as exc:
-            return self._group_failure(exc)
+            return exc  # named by Passage.stream: the group, its wheels, the passage time
         except BaseException:
             if self.sink is not None:
                 self.sink.abandon()  # left as FILE.partial: never a file that looks whole
@@ -127,16 +127,6 @@ class PassageRun:
         finally:
             self.wall_time_s = time.perf_counter() - started
         return None
-
-    def _group_failure(self, exc: SimulationError) -> SimulationError:
-        """A group's solver failure, named: the group, its wheels (train numbering) and the
-        passage's time of its last good step. Groups come back in train order, so the one that
-        failed is the first not yet in."""
-        g = self.plan.groups[len(self.groups)]
-        dt = self.scenario.solver.dt_s
-        at_s = g.start_step * dt + exc.time_s
-        return SimulationError(f"wheel group {g.index} (wheels {g.wheels[0]}-{g.wheels[-1]}) failed "
-                               f"{exc.time_s:.7f} s into its run: {exc}", exc.block, at_s)
 
     def finish(self, failure: SimulationError | None, partial: Path | None, final: Path | None,
                truth_file: Path | None) -> None:

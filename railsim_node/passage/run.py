@@ -25,7 +25,7 @@ import numpy as np
 
 from ..instruments.config import InstrumentConfig
 from ..instruments.instrument_set import InstrumentSet, Reading, instrumented_simulation, probes_for
-from ..sim import Scenario, Simulation
+from ..sim import Scenario, Simulation, SimulationError
 from ..sim.probes import Probe
 from .plan import PassagePlan, WheelGroup
 
@@ -170,7 +170,12 @@ class Passage:
         every = self.config.probe_every
         acc = self.accumulator = _Accumulator(len(self.probes), every * self._view.dt_s)
         earliest = _earliest_starts(self.plan)
-        for g, result in zip(self.plan.groups, map(run_group, self.tasks())):
+        results = map(run_group, self.tasks())
+        for g in self.plan.groups:
+            try:
+                result = next(results)
+            except SimulationError as exc:  # results come in task order: this group's
+                raise _group_failure(g, exc, self._view.dt_s) from None
             before = acc.take(earliest[g.index] // every)  # final: only the train's head before the first group
             acc.add(g.start_step // every + 1, result.probe_values)
             after = acc.take(earliest[g.index + 1] // every)
@@ -191,6 +196,13 @@ class Passage:
         return PassageResult(np.concatenate([b.probe_time_s for b in blocks]),
                              np.concatenate([b.probe_values for b in blocks]), _concatenate(readings),
                              self.instrument_set.summary()["wheels"], core, groups)
+
+
+def _group_failure(g: WheelGroup, exc: SimulationError, dt_s: float) -> SimulationError:
+    """A group's solver failure, named: the group, its wheels (train numbering) and the passage's
+    time of its last good step."""
+    return SimulationError(f"wheel group {g.index} (wheels {g.wheels[0]}-{g.wheels[-1]}) failed "
+                           f"{exc.time_s:.7f} s into its run: {exc}", exc.block, g.start_step * dt_s + exc.time_s)
 
 
 def _earliest_starts(plan: PassagePlan) -> list[int]:

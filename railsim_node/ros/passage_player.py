@@ -154,7 +154,7 @@ class PassageFeed:
         try:
             self._compute()
         except SimulationError as exc:
-            self.failure = f"a wheel group failed: {exc}"
+            self.failure = str(exc)  # names the group, its wheels and the time
         except WorkerDiedError as exc:
             self.failure = str(exc)
         except BaseException as exc:  # noqa: BLE001  (e.g. a file the groups cannot read: said in one line)
