@@ -57,14 +57,18 @@ CRIB_CENTRES = (1.5, 2.5, 3.5, 4.5)  # mid-crib 1..4, in sleeper spacings
 FLAT = "{length_m: 0.06, angle_deg: 0.0, shape: sharp, depth_m: 0.0}"
 
 
-FLAT_LAYOUTS = ("several", "first-wagon")
+FLAT_LAYOUTS = ("several", "first-wagon", "sparse")
 
 
 def flat_wheels(wagons: int, layout: str = "several") -> list[int]:
     """Wheels with a flat. several: wheel 1, the pair across the first coupling (3, 4), and one
-    per later wagon; first-wagon: wheels 1 and 3 (wagon 0's second and last axle) only."""
+    per later wagon; first-wagon: wheels 1 and 3 (wagon 0's second and last axle) only; sparse:
+    wheels 1, 3 and 4 and the second axle of the last wagon but one, so that the wagons in between
+    (from the fourth to the fourth from last) are beyond the flats' reach."""
     if layout == "first-wagon":
         return [1, 3]
+    if layout == "sparse":
+        return [1, 3, 4, 4 * (wagons - 2) + 1]
     wheels = [1] if wagons == 1 else [1, 3, 4]
     return wheels + [4 * k + 2 for k in range(2, wagons)]
 
@@ -170,6 +174,7 @@ def check(wagons: int, friction: float, influence_m: float | None = None, window
     measured = [w for w in c["wheels"] if w["relative"] is not None]
     worst_wheel = max(measured, key=lambda w: abs(w["relative"]))
     out = {"wagons": wagons, "flats": flats, "friction": friction, "phases": phases, "context_wagons": context_wagons,
+           "simulated_wagons": [[g.simulated_wheels[0] // 4, g.simulated_wheels[-1] // 4] for g in plan.groups],
            "window_sleepers": sc.track.window_sleepers, "flat_wheels": flat_wheels(wagons, flats),
            "influence_m": plan.influence_m, "groups": group_cost(passage), "coupled": group_cost(coupled)[0],
            "cpu_s": {"passage": cpu_passage, "coupled": cpu_coupled},
@@ -185,7 +190,7 @@ def check(wagons: int, friction: float, influence_m: float | None = None, window
 
 def label(out: dict) -> str:
     phase = f" {out['phases']}" if out["friction"] else ""
-    flats = " flats on wagon 0" if out.get("flats") == "first-wagon" else ""
+    flats = {"first-wagon": " flats on wagon 0", "sparse": " sparse flats"}.get(out.get("flats"), "")
     return (f"{out['wagons']}w{flats} mu {out['friction']:g}{phase}\n"
             f"L {'/'.join(f'{g:.1f}' for g in sorted({x['influence_m'] for x in out['groups']}))} m "
             f"ctx {out['context_wagons']}")

@@ -3,7 +3,9 @@
 A group's core is `wagons_per_group` whole wagons; it is simulated together with its neighbours
 (`context_wagons` whole wagons on each side, where they exist), so the interaction across each
 coupling (end axles 3.42 m apart at the defaults: an impact's waves change the neighbour's
-contact force, and the neighbour's bowl the impact) is in the group's own contact forces. Whole
+contact force, and the neighbour's bowl the impact) is in the group's own contact forces; near a
+flat the context reaches `FLAT_REACH_WAGONS` wagons, as far as an impact's waves still change
+contact forces. Whole
 wagons: couplers carry no vertical force, while the car body couples the two bogies of a wagon (a
 bogie cut out of its wagon would carry a different load). Only the core's contact forces drive the
 group's share of the site's probes: a linear state of the track stepped alongside
@@ -51,6 +53,14 @@ WAGON_WHEELS = 4
 IMPACT_INFLUENCE_M = 40.0
 MAX_INFLUENCE_M = 200.0
 MAX_CONTEXT_WAGONS = 10
+# Impacts couple wagons this far apart: a group also simulates every wagon with a flat within this
+# many wagons of its core (and the wagons between), and a group whose core has a flat every wagon
+# within it. An impact's rail waves still change the contact forces of round wheels two wagons
+# away, and those wheels the waves that reach the site (docs/validation.md, "Round groups beyond
+# the flats' context": with one context wagon, flats on wagon 0's end axle put crib 5's load 1.3 %
+# off as wagon 2 crosses the site). Round wagons farther away keep the plain context and the
+# static decay's influence length.
+FLAT_REACH_WAGONS = 2
 # A group does not start with a flat this close to contact (beyond the flat's half angle): its
 # static equilibrium would have to be found on the flat, where the core's Newton does not converge.
 FLAT_CLEARANCE_RAD = 0.05
@@ -219,12 +229,14 @@ def _start_step(sc: Scenario, wheels: list[WheelParams], simulated: range, lead_
 
 
 def plan_passage(sc: Scenario, probes: tuple[Probe, ...], probe_every: int = 1, wagons_per_group: int = 1,
-                 influence_m: float | None = None, context_wagons: int = 1) -> PassagePlan:
+                 influence_m: float | None = None, context_wagons: int = 1,
+                 flat_reach_wagons: int = FLAT_REACH_WAGONS) -> PassagePlan:
     """Cut the train of `sc` (layout `train` or `wagon`) into groups of whole wagons, in train order.
 
     Each group's core (`wagons_per_group` wagons) is simulated with up to `context_wagons` wagons
-    on each side as context: their wheels load the track the core's wheels run on, but only the
-    core's contact forces drive the group's share of the probes (`Simulation(probe_wheels=...)`)."""
+    on each side as context, with every wagon within `flat_reach_wagons` of the core that has a
+    flat, and with every wagon within that reach if the core has a flat: their wheels load the track the core's wheels run on, but only the core's contact
+    forces drive the group's share of the probes (`Simulation(probe_wheels=...)`)."""
     if sc.train.layout not in ("train", "wagon"):
         raise ParameterError(f"train.layout: {sc.train.layout!r}; a passage needs 'train' or 'wagon'")
     n_wagons = sc.train.wagons if sc.train.layout == "train" else 1
@@ -237,14 +249,33 @@ def plan_passage(sc: Scenario, probes: tuple[Probe, ...], probe_every: int = 1, 
                              "cannot be superposed from groups; allowed: []")
     if influence_m is not None and not 0.0 < influence_m <= MAX_INFLUENCE_M:
         raise ParameterError(f"passage influence_m: {influence_m:.3g} m is outside the allowed range (0, {MAX_INFLUENCE_M:g}]")
+    if not isinstance(flat_reach_wagons, int) or not 0 <= flat_reach_wagons <= MAX_CONTEXT_WAGONS:
+        raise ParameterError(f"flat_reach_wagons: {flat_reach_wagons!r} is outside the allowed range "
+                             f"[0, {MAX_CONTEXT_WAGONS}]")
     site = site_extent_m(probes, sc.track.sleeper_spacing_m)
     wheels = wheel_params(sc)
+    flat_wagons = sorted({i // WAGON_WHEELS for i, w in enumerate(wheels) if w.flats})
     groups = []
     for g, first_wagon in enumerate(range(0, n_wagons, wagons_per_group)):
         core = range(first_wagon, min(first_wagon + wagons_per_group, n_wagons))
-        simulated = range(max(0, core[0] - context_wagons), min(n_wagons, core[-1] + 1 + context_wagons))
+        simulated = _simulated_wagons(core, n_wagons, context_wagons, flat_wagons, flat_reach_wagons)
         groups.append(_group(sc, g, core, simulated, wheels, site, influence_m, probe_every))
     return PassagePlan(sc, tuple(groups), site, len(wheels))
+
+
+def _simulated_wagons(core: range, n_wagons: int, context_wagons: int, flat_wagons: list[int],
+                      flat_reach_wagons: int) -> range:
+    """The core with `context_wagons` on each side, widened to every flat wagon within
+    `flat_reach_wagons` of the core and, if the core has a flat, to every wagon within that reach
+    (the train's ends bound all)."""
+    reach = max(context_wagons, flat_reach_wagons)
+    if any(k in core for k in flat_wagons):
+        return range(max(0, core[0] - reach), min(n_wagons, core[-1] + reach + 1))
+    lo, hi = core[0] - context_wagons, core[-1] + context_wagons
+    near = [k for k in flat_wagons if core[0] - flat_reach_wagons <= k <= core[-1] + flat_reach_wagons]
+    if near:
+        lo, hi = min(lo, near[0]), max(hi, near[-1])
+    return range(max(0, lo), min(n_wagons, hi + 1))
 
 
 def _group(sc: Scenario, index: int, core: range, simulated: range, wheels: list[WheelParams],

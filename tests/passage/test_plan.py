@@ -106,7 +106,8 @@ def test_each_group_wheel_has_the_train_wheels_angle_at_the_group_start():
 @pytest.mark.parametrize("kwargs, key", [({"wagons_per_group": 4}, "wagons_per_group"),
                                          ({"influence_m": 300.0}, "influence_m"),
                                          ({"influence_m": 0.0}, "influence_m"),
-                                         ({"context_wagons": -1}, "context_wagons")])
+                                         ({"context_wagons": -1}, "context_wagons"),
+                                         ({"flat_reach_wagons": 11}, "flat_reach_wagons")])
 def test_bad_plans_are_refused_naming_the_parameter(kwargs, key):
     with pytest.raises(ParameterError, match=key):
         plan_of(train(3), **kwargs)
@@ -155,16 +156,17 @@ def test_superposition_places_each_group_at_its_offset_and_streams():
 
 
 def test_groups_starting_out_of_train_order_are_merged_exactly():
-    """Flats on the last wagon of five: its group and the one holding it as context (40 m) start
+    """Flats on the last wagon of five: its group and the two within the flats' reach (40 m) start
     before the round groups ahead of them (6.1 m), so the passage is final only up to the
     earliest start of the groups still to come, not up to the next group's."""
     sc = train(5, "vehicle.start_position_m=-20.0", f"train.wheels=[{{index: 17, flats: [{FLAT}]}}]")
     plan, passage = _superposed(sc)
     starts = [g.start_step for g in plan.groups]
-    assert starts[3] < starts[1] < starts[2] and starts[4] < starts[2]
-    assert plan.end_step == plan.groups[-1].end_step > plan.groups[2].end_step
+    assert [g.influence_m > 30.0 for g in plan.groups] == [False, False, True, True, True]
+    assert starts[2] < starts[0] < starts[1] and starts[2] < starts[3] < starts[4]
+    assert plan.end_step == plan.groups[-1].end_step > plan.groups[1].end_step
     # Memory: at most the flat groups' run and the round groups started ahead of them.
-    assert passage.accumulator.peak_samples <= plan.end_step - starts[3] + 1
+    assert passage.accumulator.peak_samples <= plan.end_step - min(starts) + 1
 
 
 @pytest.mark.parametrize("wagons", [2, 6, 20, 150])  # 150: the upper bound of train.wagons
@@ -214,15 +216,32 @@ def test_each_group_holds_its_neighbours_as_context():
     assert [g.n_steps for g in alone.groups] == [g.n_steps for g in plan.groups]
 
 
+def test_a_groups_simulation_reaches_the_flat_wagons_two_wagons_away():
+    """Flats on wagons 1 and 7 of nine: each group holds its neighbours and every flat wagon within
+    two wagons of its core (and the wagons between); a group whose core has a flat holds every
+    wagon within two; wagon 4, three wagons from either, keeps its plain context. The reach is the
+    plan's parameter (0: the plain context)."""
+    sc = train(9, "vehicle.start_position_m=-20.0", f"train.wheels=[{{index: 5, flats: [{FLAT}]}}, "
+                                                    f"{{index: 30, flats: [{FLAT}]}}]")
+    wagons = [(g.simulated_wheels[0] // 4, g.simulated_wheels[-1] // 4) for g in plan_of(sc).groups]
+    assert wagons == [(0, 1), (0, 3), (1, 3), (1, 4), (3, 5), (4, 7), (5, 7), (5, 8), (7, 8)]
+    plain = [(g.simulated_wheels[0] // 4, g.simulated_wheels[-1] // 4) for g in plan_of(sc, flat_reach_wagons=0).groups]
+    assert plain == [(max(0, k - 1), min(8, k + 1)) for k in range(9)]
+    for g in plan_of(sc).groups:  # the probes are driven by the core's wheels alone
+        assert tuple(g.simulated_wheels[j] for j in g.probe_wheels) == g.wheels
+
+
 def test_only_groups_simulating_a_flat_take_the_impacts_influence_length():
-    """A flat on wagon 0 of four: wagon 0's group and wagon 1's (wagon 0 its context) run over
-    the impacts' reach in a window sized for it; wagons 2 and 3, round with round context, over
-    the static decay in the scenario's own window, which holds the site from there."""
+    """A flat on wagon 0 of four: the groups of wagons 0 to 2 (wagon 0 in their simulation: its
+    context, or within the flats' reach) run over the impacts' reach in a window sized for it;
+    wagon 3, round with round context, over the static decay in the scenario's own window, which
+    holds the site from there."""
     from railsim_node.passage.plan import IMPACT_INFLUENCE_M
     sc = train(4, "vehicle.start_position_m=-60.0", f"train.wheels=[{{index: 1, flats: [{FLAT}]}}]")
     plan = plan_of(sc)
     static = influence_length_m(sc)
-    assert [g.influence_m for g in plan.groups] == [IMPACT_INFLUENCE_M] * 2 + [pytest.approx(static)] * 2
+    assert [g.influence_m for g in plan.groups] == [IMPACT_INFLUENCE_M] * 3 + [pytest.approx(static)]
+    assert [g.simulated_wheels for g in plan.groups][2:] == [tuple(range(0, 16)), tuple(range(8, 16))]
     assert plan.influence_m == IMPACT_INFLUENCE_M
     lo, hi = plan.site_m
     v, dt, x0 = sc.vehicle.speed_m_s, sc.solver.dt_s, sc.vehicle.start_position_m
@@ -233,7 +252,7 @@ def test_only_groups_simulating_a_flat_take_the_impacts_influence_length():
         assert hi + g.influence_m <= last <= hi + g.influence_m + v * dt
         reach = (g.scenario.track.window_sleepers // 2) * sc.track.sleeper_spacing_m
         assert reach >= g.influence_m + hi - lo
-    assert [g.scenario.track.window_sleepers for g in plan.groups[2:]] == [sc.track.window_sleepers] * 2
+    assert plan.groups[3].scenario.track.window_sleepers == sc.track.window_sleepers
     assert plan.groups[0].scenario.track.window_sleepers > sc.track.window_sleepers
     assert plan.groups[3].n_steps < plan.groups[0].n_steps / 3
     # A user's influence_m is one length for the whole train.

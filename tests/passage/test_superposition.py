@@ -113,10 +113,14 @@ def test_round_groups_over_the_static_decay_give_the_passage_of_impact_length_gr
     against the coupled train: this case misses the criteria with either design, by the same
     amount (docs/validation.md, "Round groups beyond the flats' context")."""
     from railsim_node.passage.plan import IMPACT_INFLUENCE_M
-    sc, plan = train(3, 3.5, {1: CRIB_M[0], 3: CRIB_M[1]})  # passage_check.py --flats first-wagon
+    sc, _ = train(3, 3.5, {1: CRIB_M[0], 3: CRIB_M[1]})  # passage_check.py --flats first-wagon
+    # Without the flats' reach (which would put wagon 0 into wagon 2's group, making all three
+    # groups flat ones), so that the round group's own length is what is compared.
+    plan = plan_passage(sc, probes_for(CONFIG, sc), CONFIG.probe_every, flat_reach_wagons=1)
     assert [g.influence_m for g in plan.groups] == [IMPACT_INFLUENCE_M] * 2 + [pytest.approx(6.1, abs=0.05)]
     assert plan.groups[2].n_steps < plan.groups[1].n_steps / 3
-    long = plan_passage(sc, probes_for(CONFIG, sc), CONFIG.probe_every, influence_m=IMPACT_INFLUENCE_M)
+    long = plan_passage(sc, probes_for(CONFIG, sc), CONFIG.probe_every, influence_m=IMPACT_INFLUENCE_M,
+                        flat_reach_wagons=1)
     assert Passage(long, CONFIG).tasks()[:2] == Passage(plan, CONFIG).tasks()[:2]  # the flat groups: the same
     runs = []
     with warnings.catch_warnings():
