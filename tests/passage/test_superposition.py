@@ -12,7 +12,7 @@ import pytest
 
 from railsim_node.instruments import load_instruments
 from railsim_node.instruments.instrument_set import probes_for
-from railsim_node.passage import GroupTask, Passage, compare, plan_passage, run_coupled, run_group
+from railsim_node.passage import Passage, compare, plan_passage, run_coupled, run_group
 from railsim_node.passage.plan import site_extent_m
 from railsim_node.sim import Simulation, load_scenario
 
