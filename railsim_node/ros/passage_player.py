@@ -153,8 +153,8 @@ class PassageFeed:
         `failure` says in one line: the player never waits for messages that will not come."""
         try:
             self._compute()
-        except SimulationError as exc:
-            self.failure = str(exc)  # names the group, its wheels and the time
+        except SimulationError as exc:  # names the group, its wheels and its own time; time_s is the passage's
+            self.failure = f"{exc} (at sim time {exc.time_s:.6f} s)"
         except WorkerDiedError as exc:
             self.failure = str(exc)
         except BaseException as exc:  # noqa: BLE001  (e.g. a file the groups cannot read: said in one line)

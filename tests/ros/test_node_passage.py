@@ -475,3 +475,92 @@ def test_a_second_worker_death_fails_the_passage_in_one_line_and_the_node_stays_
     node.signal(signal.SIGINT)
     assert node.wait(STARTUP_TIMEOUT_S) == 1, node.log()
     assert not Recording(record).complete  # closing the node did not add a summary
+
+
+# A real solver failure through the node's scenario, as the command's test has it
+# (tests/trains/test_passage_cli.py): Newton gets two iterations, enough for round wheels at dt
+# 1e-4 but not at a flat's impact. The flat is on the last wagon's leading wheel (wheel 16 of 5
+# wagons), so groups 0-2 run whole and group 3 (core wagon 3, with wagon 4 as its context) fails
+# at the impact; that group starts after the passage's t = 0 (a flat group, 40 m of influence, on
+# the fourth wagon), so its own time and the passage's differ.
+FAILING_WAGONS = 5
+FAILING_SETS = ["train.wheels=[{index: 16, flats: [{length_m: 0.1}]}]", "solver.newton_max_iter=2"]
+
+
+def _failing_group_span_s(site: Path) -> tuple[float, float]:
+    """(start, end) of the failing group 3 in the passage's time, from its plan."""
+    from railsim_node.instruments import load_instruments
+    from railsim_node.instruments.instrument_set import probes_for
+    from railsim_node.passage import plan_passage
+    from railsim_node.sim import load_scenario
+    scenario = load_scenario(None, [*_train_sets(FAILING_WAGONS), *FAILING_SETS, *OFFLINE_SETS])
+    config = load_instruments(site)
+    plan = plan_passage(scenario, probes_for(config, scenario), config.probe_every)
+    group, dt_s = plan.groups[3], scenario.solver.dt_s
+    assert list(group.wheels) == [12, 13, 14, 15] and group.start_step > 0
+    return group.start_step * dt_s, (group.start_step + group.n_steps) * dt_s
+
+
+def _diagnostics_in(path: Path) -> list[dict]:
+    """The values of every /diagnostics message of a recording (read by rosbags)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+    return [{**_diag(msg), "message": msg.status[0].message}
+            for msg in (deserialize_message(data, DiagnosticArray)
+                        for topic, _, data in _messages(path) if topic == "/diagnostics")]
+
+
+@pytest.mark.parametrize("exit_on_done", [False, True], ids=["stays-up", "exit-on-done"])
+def test_a_group_whose_solver_fails_fails_the_passage_in_one_line(probe, node_processes, site, tmp_path,
+                                                                   exit_on_done):
+    """The passage stops: one line on the log naming the group, its wheels and the passage time,
+    state failed in /diagnostics, the recording without its summary (`recover` completes what was
+    published, the failure included); the node stays up (its services answer) unless exit_on_done,
+    when it exits 1."""
+    import re
+    import signal
+    from railsim_node.recording import Recording
+    from railsim_node.recording.recover import recover
+    diagnostics = _passage_diagnostics(probe)
+    record = tmp_path / "solver.mcap"
+    params = _node_params(site, FAILING_WAGONS, record_path=str(record), real_time_factor=0.0, workers=1,
+                          exit_on_done=exit_on_done)
+    params["scenario_set"] = "'" + "; ".join([*_train_sets(FAILING_WAGONS), *FAILING_SETS]) + "'"
+    node = node_processes(params)
+    assert probe.spin_until(lambda: diagnostics, STARTUP_TIMEOUT_S), node.log()  # matched: none missed
+    failed = lambda: [m for m, d in diagnostics if d["passage_state"] == "failed"]  # noqa: E731
+    if exit_on_done:
+        assert probe.spin_until(lambda: node.proc.poll() is not None, PASSAGE_TIMEOUT_S), node.log()
+        assert node.wait(0) == 1, node.log()
+        assert probe.spin_until(failed, 10), diagnostics[-1:]  # sent before the exit (acknowledged)
+    else:
+        assert probe.spin_until(lambda: failed() and "train passage failed" in node.log(), PASSAGE_TIMEOUT_S), \
+            node.log()
+        assert node.proc.poll() is None, node.log()  # the node stays up
+        answer = probe.trigger("pause")
+        assert not answer.success and "failed" in answer.message
+
+    errors = [ln for ln in node.log().splitlines() if "train passage failed" in ln]
+    assert len(errors) == 1, node.log()
+    line = errors[0]
+    assert "train passage failed: wheel group 3 (wheels 12-15) failed " in line, line
+    assert "Newton-Raphson did not converge" in line and "without its summary" in line, line
+    # the passage time: group 3's start (its plan) plus its own time into its run
+    start_s, end_s = _failing_group_span_s(site)
+    into_s = float(re.search(r"failed ([0-9.]+) s into its run", line).group(1))
+    assert 0 < into_s < end_s - start_s, line
+    assert f"at sim time {start_s + into_s:.6f} s" in line, line
+    assert "wheel group 3 (wheels 12-15)" in failed()[-1], failed()
+    final = [d for _, d in diagnostics if d["passage_state"] == "failed"][-1]
+    assert final["groups_done"] == "3" and final["n_groups"] == str(FAILING_WAGONS), final
+
+    assert record.exists() and not Recording(record).complete
+    if not exit_on_done:
+        node.signal(signal.SIGINT)
+        assert node.wait(STARTUP_TIMEOUT_S) == 1, node.log()
+        assert not Recording(record).complete  # closing the node did not add a summary
+    recovered = tmp_path / "recovered.mcap"
+    recover(record, recovered)
+    assert Recording(recovered).complete
+    states = [d["passage_state"] for d in _diagnostics_in(recovered)]
+    assert states[-1] == "failed" and states.count("failed") == 1, states
