@@ -270,10 +270,12 @@ class PassagePlayer:
 
     def tick(self, now: float) -> None:
         """One timer tick at `now` (s of a monotonic clock)."""
-        if self.paused or self.phase in ("done", "failed"):
+        if self.phase in ("done", "failed"):
             return
-        if self.feed.failure is not None:
+        if self.feed.failure is not None:  # also while paused: the groups compute on, and can fail
             self._fail(self.feed.failure, now)
+            return
+        if self.paused:
             return
         rtf = float(self._p("real_time_factor"))
         if self.phase == "computing":
@@ -333,6 +335,7 @@ class PassagePlayer:
         recording closed without its summary; the node stays up unless exit_on_done."""
         self._failure = reason
         self.phase = "failed"
+        self.paused = False  # nothing to resume: ~/resume answers false, as ~/pause does
         self.publish_diagnostics(now)  # recorded too, before the recording is closed
         self._log.error(f"train passage failed: {reason}; {self._abandon_recording()}")
         self._on_end(1)

@@ -487,15 +487,20 @@ FAILING_WAGONS = 5
 FAILING_SETS = ["train.wheels=[{index: 16, flats: [{length_m: 0.1}]}]", "solver.newton_max_iter=2"]
 
 
-def _failing_group_span_s(site: Path) -> tuple[float, float]:
-    """(start, end) of the failing group 3 in the passage's time, from its plan."""
+def _planned(site: Path, sets: list[str]):
+    """(scenario, instruments, plan) of the passage the node plays with these scenario sets."""
     from railsim_node.instruments import load_instruments
     from railsim_node.instruments.instrument_set import probes_for
     from railsim_node.passage import plan_passage
     from railsim_node.sim import load_scenario
-    scenario = load_scenario(None, [*_train_sets(FAILING_WAGONS), *FAILING_SETS, *OFFLINE_SETS])
+    scenario = load_scenario(None, [*sets, *OFFLINE_SETS])
     config = load_instruments(site)
-    plan = plan_passage(scenario, probes_for(config, scenario), config.probe_every)
+    return scenario, config, plan_passage(scenario, probes_for(config, scenario), config.probe_every)
+
+
+def _failing_group_span_s(site: Path) -> tuple[float, float]:
+    """(start, end) of the failing group 3 in the passage's time, from its plan."""
+    scenario, _, plan = _planned(site, [*_train_sets(FAILING_WAGONS), *FAILING_SETS])
     group, dt_s = plan.groups[3], scenario.solver.dt_s
     assert list(group.wheels) == [12, 13, 14, 15] and group.start_step > 0
     return group.start_step * dt_s, (group.start_step + group.n_steps) * dt_s
@@ -564,3 +569,76 @@ def test_a_group_whose_solver_fails_fails_the_passage_in_one_line(probe, node_pr
     assert Recording(recovered).complete
     states = [d["passage_state"] for d in _diagnostics_in(recovered)]
     assert states[-1] == "failed" and states.count("failed") == 1, states
+
+
+class _FailingPassage:
+    """What the feed streams, failing with `error` (not a solver's, nor a worker's death)."""
+
+    instrument_set = None
+
+    def __init__(self, error: BaseException):
+        self.error = error
+
+    def stream(self, map):
+        raise self.error
+        yield  # a generator, as Passage.stream: the error comes when the feed asks for the first group
+
+
+class _StatusOut(_Out):
+    """_Out that keeps each /diagnostics status's state and failure too; nothing recorded."""
+
+    recorder = None
+
+    def publish_diagnostics(self, status):
+        super().publish_diagnostics(status)
+        self.statuses[-1] |= {"state": status.state, "failure": status.failure}
+
+
+class _Lines:
+    def __init__(self):
+        self.errors = []
+
+    def info(self, text):
+        pass
+
+    warning = info
+
+    def error(self, text):
+        self.errors.append(text)
+
+
+FEED_END_TIMEOUT_S = 30.0  # the feed's thread ends at once here; a hang fails the test after this
+
+
+@pytest.mark.parametrize("start_paused", [False, True], ids=["playing", "paused"])
+@pytest.mark.parametrize("error, reason", [(RuntimeError("a group's input cannot be read\n  details"),
+                                            "a group's input cannot be read"),
+                                           (KeyboardInterrupt(), "KeyboardInterrupt"),
+                                           (SystemExit("interrupted"), "interrupted")],
+                         ids=["RuntimeError", "KeyboardInterrupt", "SystemExit"])
+def test_any_error_of_the_feed_fails_the_passage_in_one_line(site, error, reason, start_paused):
+    """Whatever ends the feed's thread, even a BaseException that is not an Exception: the
+    player fails the passage with one line (log and /diagnostics, state failed) at its next tick,
+    paused or not, and ends once; it never waits for messages that will not come."""
+    from types import SimpleNamespace
+    from railsim_node.ros.passage_messages import PassageMessages
+    from railsim_node.ros.passage_player import PassageFeed, PassagePlayer
+    scenario, config, plan = _planned(site, _train_sets(1))
+    feed = PassageFeed(plan, config, PassageMessages(scenario, config, "wheel\n0\n"), 1)
+    feed._passage = _FailingPassage(error)
+    params = {"real_time_factor": 1.0, "chunk_period_s": 0.1, "start_paused": start_paused}
+    log, ended = _Lines(), []
+    player = PassagePlayer(feed, _StatusOut(), params.__getitem__, log, ended.append)
+    feed.start(0.0)
+    feed._thread.join(FEED_END_TIMEOUT_S)
+    assert not feed._thread.is_alive()
+    assert feed.failure == reason and not feed.complete
+    player.tick(0.125)
+    assert ended == [1] and player.phase == "failed"
+    assert log.errors == [f"train passage failed: {reason}; nothing recorded"]
+    last = player.out.statuses[-1]
+    assert last["passage_state"] == "failed" and last["state"] == "failed" and last["failure"] == reason
+    player.tick(0.25)
+    assert ended == [1] and len(log.errors) == 1  # once
+    for answer in (player.srv_pause(None, SimpleNamespace()), player.srv_resume(None, SimpleNamespace())):
+        assert not answer.success and "state failed" in answer.message
