@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-from pathlib import Path
-from typing import Iterable
-
+import dataclasses
 import re
+from pathlib import Path
+from typing import Iterable, Union, get_args, get_origin, get_type_hints
 
 import yaml
 
@@ -68,17 +68,30 @@ def parse_override(text: str) -> tuple[list[str], object]:
     return key.strip().split("."), value
 
 
+def _block_type(cls: type, name: str) -> type | None:
+    """The parameter class field `name` of `cls` holds (an optional one too), None for a value."""
+    tp = get_type_hints(cls).get(name)
+    if get_origin(tp) is Union:
+        tp = next(a for a in get_args(tp) if a is not type(None))
+    return tp if dataclasses.is_dataclass(tp) else None
+
+
 def apply_overrides(data: dict, overrides: Iterable[str]) -> dict:
-    """Set nested keys of plain scenario data; unknown keys surface when the scenario is built."""
+    """Set nested keys of plain scenario data; unknown keys surface when the scenario is built.
+    A dotted key reaches into a block that is null (``train.wheel_flats.seed=3`` turns the draw
+    on with its defaults) or that an earlier override gave in part (``train.wheel_flats={share_flat:
+    0.5}``): the block's missing keys take their defaults first, as building it would give them."""
     data = to_dict(from_dict(Scenario, data))  # complete the tree so every key exists
     for text in overrides:
         path, value = parse_override(text)
-        node = data
+        node, cls = data, Scenario
         for i, part in enumerate(path[:-1]):
-            child = node.get(part) if isinstance(node, dict) else None
-            if not isinstance(child, dict):
+            block = _block_type(cls, part)
+            child = node.get(part)
+            if block is None or not (child is None or isinstance(child, dict)):
                 raise ParameterError(f"{'.'.join(path[:i + 1])}: unknown key")
-            node = child
+            node[part] = {**to_dict(block()), **(child or {})}
+            node, cls = node[part], block
         if path[-1] not in node:
             raise ParameterError(f"{'.'.join(path)}: unknown key")
         node[path[-1]] = value
