@@ -25,8 +25,10 @@ import json
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from ..instruments.config import DEFAULT_INSTRUMENTS_FILE, load_instruments, read_yaml_mapping
+from ..instruments.config import DEFAULT_INSTRUMENTS_FILE, InstrumentConfig, load_instruments, read_yaml_mapping
+from ..passage.prepare import prepare_passage
 from ..sim import ParameterError, load_scenario
+from ..sim.scenario import yaml_load
 
 TOP_KEYS = {"name", "scenario", "set", "instruments", "instrument_set", "record", "grid", "cases"}
 DEFAULT_INSTRUMENTS = "default"
@@ -116,10 +118,18 @@ def _case_id(index: int, payload: dict) -> str:
     return f"{index:04d}-{digest}"
 
 
+def _check_case(scenario: str | None, overrides: tuple[str, ...], site: InstrumentConfig) -> None:
+    """The case's scenario, and for a train its passage (what only a passage refuses, such as
+    track.gap_sleepers, or a site off its track), as the worker will build them."""
+    sc = load_scenario(scenario, overrides)
+    if sc.train.layout == "train":
+        prepare_passage(sc, site)
+
+
 def load_sweep(path: Path, out_dir: Path | None = None) -> Sweep:
     """Read, expand and check a sweep file (every case's scenario is built and checked here, so
     a bad value stops the sweep before anything runs)."""
-    data = read_yaml_mapping(path, "--sweep")
+    data = read_yaml_mapping(path, "--sweep", load=yaml_load)  # 7e7 a number, as in a scenario file
     unknown = set(data) - TOP_KEYS
     if unknown:
         raise ParameterError(f"sweep {sorted(unknown)[0]}: unknown key (known: {', '.join(sorted(TOP_KEYS))})")
@@ -136,8 +146,8 @@ def load_sweep(path: Path, out_dir: Path | None = None) -> Sweep:
     else:
         inst = _resolve("instruments", inst, base)
     inst_set = _string_list("instrument_set", data.get("instrument_set"))
-    if inst is not None:
-        load_instruments(inst, inst_set)  # checked once, here
+    # checked once, here; a train case without instruments runs past the default site
+    site = load_instruments(inst, inst_set) if inst is not None else load_instruments(None)
     base_set = _string_list("set", data.get("set"))
     record = data.get("record", True)
     if not isinstance(record, bool):
@@ -151,7 +161,7 @@ def load_sweep(path: Path, out_dir: Path | None = None) -> Sweep:
         payload = {"scenario": scenario, "overrides": overrides, "instruments": inst, "instrument_set": inst_set}
         case_id = _case_id(index, payload)
         try:
-            load_scenario(scenario, overrides)
+            _check_case(scenario, overrides, site)
         except ParameterError as exc:
             raise ParameterError(f"sweep case {index} ({case_name or params}): {exc}") from None
         keys += [k for k in params if k not in keys]

@@ -98,10 +98,11 @@ class InstrumentConfig:
         return d
 
 
-def read_yaml_mapping(path: Path, what: str) -> dict:
-    """A YAML file holding a mapping (instruments, sweeps); errors name `what` and the file."""
+def read_yaml_mapping(path: Path, what: str, load=yaml.safe_load) -> dict:
+    """A YAML file holding a mapping (instruments, sweeps) read with `load`; errors name `what`
+    and the file."""
     try:
-        data = yaml.safe_load(Path(path).read_text())
+        data = load(Path(path).read_text())
     except OSError as exc:
         raise ParameterError(f"{what} {path}: {exc.strerror or exc}") from None
     except yaml.YAMLError as exc:
