@@ -12,6 +12,11 @@
     cases:                        # ... for each of these cases (a list of KEY: value mappings)
       - {name: light, vehicle.car_body_mass_kg: 6000}
 
+A key is any scenario key (as --set), also a dotted one into a block (`train.wheel_flats.seed`,
+`train.wheel_flats.length_m.median`, `track.pad.stiffness_n_m`): so a train's flats and loads,
+drawn from seeded distributions, vary per case (msgs_config/sweeps/labelled_passages.yaml).
+Numbers read as in a scenario file (7e7 is a number). A train case's passage is prepared here
+too, so what only a passage refuses (track.gap_sleepers) stops the sweep before anything runs.
 Relative file names are taken from the sweep file's folder first, then from the current one.
 Each case gets a stable id, NNNN-<hash of what it runs>: an edited case is a new case, so a
 resumed sweep never mistakes an old result for it.
