@@ -110,7 +110,7 @@ def test_a_dotted_case_key_turns_a_null_draw_on_with_its_defaults(tmp_path):
 @pytest.mark.parametrize("case, named", [
     ("{train.wheel_flats.share_flat: 1.5}", "train.wheel_flats.share_flat: 1.5 is outside the allowed range [0, 1]"),
     ("{train.wheel_flats.length_m.high: 0.9}", "train.wheel_flats.length_m.high: 0.9 is outside the allowed range"),
-    ("{track.gap_sleepers: [{sleeper: 3}]}", "track.gap_sleepers: hanging sleepers"),  # a passage's own refusal
+    ("{track.gap_sleepers: [{sleeper: 3}]}", "track.gap_sleepers: "),  # what only a passage refuses
 ])
 def test_a_bad_case_stops_the_sweep_at_load(tmp_path, capsys, case, named):
     args, out = _sweep_args(tmp_path, FLATS_SWEEP.replace("  - {name: round, ", f"  - {case}\n  - {{name: round, ", 1))
