@@ -294,15 +294,16 @@ def test_sigint_stops_a_passage_between_two_groups_with_whole_files(tmp_path):
 
 
 # A real solver failure, cheap: Newton gets two iterations, enough for round wheels at dt 1e-4 but
-# not at a flat's impact; the flat is on the last wagon's leading wheel, so group 0 (wagons 0, 1)
-# runs whole and group 1 (core wagon 1, with wagon 2 as its context) fails at the impact.
-FAILING = ["train.wheels=[{index: 8, flats: [{length_m: 0.1}]}]", "solver.newton_max_iter=2"]
+# not at a flat's impact; the flat is on the last wagon's leading wheel (4 wagons), so group 0
+# (wagons 0, 1) runs whole and group 1 (core wagon 1, holding wagon 3 within the flats' two-wagon
+# reach) fails at the impact.
+FAILING = ["train.wheels=[{index: 12, flats: [{length_m: 0.1}]}]", "solver.newton_max_iter=2"]
 
 
 @pytest.mark.parametrize("workers", ["1", "2"])
 def test_a_group_whose_solver_fails_is_one_line_exit_2_and_no_complete_output(tmp_path, capsys, workers):
     mcap, summary = tmp_path / "f.mcap", tmp_path / "f.json"
-    args = [a if a != f"train.wagons={WAGONS}" else "train.wagons=3"
+    args = [a if a != f"train.wagons={WAGONS}" else "train.wagons=4"
             for a in _args("--mcap", mcap, "--summary", summary, "--workers", workers)]
     for s in FAILING:
         args += ["--set", s]
