@@ -140,7 +140,7 @@ def test_round_groups_over_the_static_decay_give_the_passage_of_impact_length_gr
 def short_group(wagons: int, context_wagons: int, steps: int = 3000):
     sc, plan = train(wagons, 0.0, {3: CRIB_M[0], 4: CRIB_M[1]}, influence_m=2.0)
     plan = plan_passage(sc, probes_for(CONFIG, sc), CONFIG.probe_every, influence_m=2.0,
-                        context_wagons=context_wagons)
+                        context_wagons=context_wagons, flat_reach_wagons=context_wagons)  # 0: no context at all
     return sc, plan, [dataclasses.replace(t, n_steps=steps) for t in Passage(plan, CONFIG).tasks()]
 
 
