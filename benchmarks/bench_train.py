@@ -6,6 +6,7 @@
     .venv/bin/python benchmarks/bench_train.py --memory         # peak memory at 10, 60, 150 wagons, coarse dt
     .venv/bin/python benchmarks/bench_train.py --wagons 10 --estimate 60   # and 60 wagons' cost from 10's groups
     .venv/bin/python benchmarks/bench_train.py --profile        # where a flat group's step goes (in-process)
+    .venv/bin/python benchmarks/bench_train.py --bound          # a lower bound on any decomposition's CPU
 
 The case: `railsim simulate --set train.layout=train --set train.wagons=N` with 10 flat wheels per
 240 drawn by seed (`train.wheel_flats`, share 10/240, the default length distribution), 100 km/h,
@@ -36,6 +37,13 @@ window instead of the one sized for the impacts' reach, the flats removed (a rou
 same wagons), and both the window and the replay as a round group gets them; with the time to
 build the simulation (factorisation, columns) and Newton's iterations a step.
 
+`--bound` gives a LOWER BOUND on the CPU of any decomposition of this model for the 60-wagon case:
+every wheel stepped only while it is within its own influence length of the site (40 m with a flat,
+the static decay's without), each wheel-step at the marginal CPU of one more wheel in a step (the
+slope over 1, 2 and 3 round wagons alone, with no context and no replay, in the window a flat group
+gets), and nothing for the window, the context wagons or the replay; so the passage's ratio can be
+at most passage / (bound / 2) on two cores with this model at this dt.
+
 `--memory` runs 10, 60 and 150 wagons at dt 1e-4 with round wheels and 10 kHz instruments (a
 passage's memory depends on the probe rate and the train's length, not on the physics' accuracy),
 so that the 150-wagon upper bound of train.wagons takes minutes, not hours.
@@ -46,6 +54,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import math
 import resource
 import subprocess
 import sys
@@ -55,12 +64,13 @@ import time
 import warnings
 from pathlib import Path
 
+import numpy as np
 import psutil
 
 from railsim_node.instruments import load_instruments
 from railsim_node.instruments.instrument_set import probes_for
 from railsim_node.passage import plan_passage
-from railsim_node.passage.plan import IMPACT_INFLUENCE_M
+from railsim_node.passage.plan import IMPACT_INFLUENCE_M, wheels_influence_length_m
 from railsim_node.sim import Simulation, load_scenario
 from railsim_node.sim.simulation import wheel_params
 
@@ -248,6 +258,49 @@ def profile(steps: int, rounds: int) -> dict:
     return best
 
 
+def _best_us_per_step(scenario, steps: int, rounds: int) -> float:
+    best = math.inf
+    for _ in range(rounds):
+        sim = Simulation(scenario)
+        started = time.process_time()
+        sim.step(steps)
+        best = min(best, 1e6 * (time.process_time() - started) / steps)
+    return best
+
+
+def bound(steps: int, rounds: int, wagons: int = 60, dt_s: float = 1e-5) -> dict:
+    """A LOWER BOUND on the CPU of any decomposition of this model for the N-wagon case: every wheel
+    stepped only while it is within its own influence length of the site (40 m with a flat, the
+    static decay's without), at the marginal CPU of one more wheel in a step (the slope of 1, 2
+    and 3 round wagons alone, no context, no replay, in the window a flat group gets), with no cost
+    for the window, the context wagons or anything else."""
+    warnings.simplefilter("ignore")  # AccuracyWarning at dt 1e-5
+    config = load_instruments(str(INSTRUMENTS))
+    sc = load_scenario(None, case_sets(wagons, dt_s, flats=True))
+    plan = plan_passage(sc, probes_for(config, sc), config.probe_every)
+    window = max(g.scenario.track.window_sleepers for g in plan.groups)
+    n_wheels, us = [], []
+    for n in (1, 2, 3):
+        alone = load_scenario(None, [*case_sets(n, dt_s, flats=False), f"track.window_sleepers={window}"])
+        n_wheels.append(4 * n)
+        us.append(_best_us_per_step(alone, steps, rounds))
+    slope_us, intercept_us = np.polyfit(n_wheels, us, 1)
+    site_m = plan.site_m[1] - plan.site_m[0]
+    own_m = [2.0 * wheels_influence_length_m(sc, [w]) + site_m for w in wheel_params(sc)]
+    wheel_steps = sum(length / sc.vehicle.speed_m_s / dt_s for length in own_m)
+    cpu = wheel_steps * slope_us * 1e-6
+    passage_s = plan.end_step * dt_s
+    print(f"CPU a step of round wagons alone (window {window}, no replay, best of {rounds} x {steps} steps): "
+          + ", ".join(f"{n} wheels {u:.0f} us" for n, u in zip(n_wheels, us))
+          + f"; {slope_us:.1f} us per wheel more, {intercept_us:.0f} us with none")
+    print(f"LOWER BOUND {wagons} wagons: {wheel_steps / 1e6:.1f} M wheel-steps (each wheel within its own "
+          f"influence length of the site) x {slope_us:.1f} us = {cpu:.0f} s of CPU; passage {passage_s:.2f} s: "
+          f"ratio at most {passage_s / (cpu / 2):.2f} on two idle cores (target >= 1)", flush=True)
+    return {"window_sleepers": window, "wheels": n_wheels, "us_per_step": us, "us_per_wheel": slope_us,
+            "us_intercept": intercept_us, "wheel_steps": wheel_steps, "cpu_s": cpu, "passage_s": passage_s,
+            "ratio_at_most": passage_s / (cpu / 2)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--wagons", type=int, nargs="+", default=[10, 60])
@@ -256,6 +309,7 @@ def main() -> None:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--dt", type=float, default=1e-5)
     ap.add_argument("--profile", action="store_true", help="where a flat group's step goes (see above)")
+    ap.add_argument("--bound", action="store_true", help="a lower bound on any decomposition's CPU (see above)")
     ap.add_argument("--steps", type=int, default=3000, help="--profile: steps timed per variant")
     ap.add_argument("--rounds", type=int, default=3, help="--profile: interleaved rounds")
     ap.add_argument("--estimate", type=int, nargs="*", default=[],
@@ -263,6 +317,9 @@ def main() -> None:
     a = ap.parse_args()
     if a.profile:
         print(json.dumps(profile(a.steps, a.rounds)))
+        return
+    if a.bound:
+        print(json.dumps(bound(a.steps, a.rounds)))
         return
     if a.memory:
         results = [run_case(n, 1e-4, a.workers, flats=False, rate_hz=10000.0) for n in (10, 60, 150)]
