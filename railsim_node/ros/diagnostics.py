@@ -64,7 +64,7 @@ def status_values(s: NodeStatus) -> dict[str, str]:
 def diagnostic_status(s: NodeStatus) -> DiagnosticStatus:
     st = DiagnosticStatus(name=STATUS_NAME, hardware_id="railsim")
     if s.state == "failed":
-        st.level, st.message = DiagnosticStatus.ERROR, f"solver failed: {s.failure}"
+        st.level, st.message = DiagnosticStatus.ERROR, f"failed: {s.failure}"  # a solver, a worker, a feed: the reason says which
     elif s.lag_s > 0:
         st.level, st.message = DiagnosticStatus.WARN, "behind the real-time target; running at the best rate"
     else:

@@ -48,7 +48,7 @@ def test_levels_ok_behind_failed():
     failed = diagnostic_array(_status(state="failed", lag_s=0.25, failure="Newton did not converge at t = 0.1 s",
                                       chunk=ChunkStats(steps=10, in_contact=False))).status[0]
     assert failed.level == DiagnosticStatus.ERROR  # a failure outranks being behind
-    assert failed.message == "solver failed: Newton did not converge at t = 0.1 s"
+    assert failed.message == "failed: Newton did not converge at t = 0.1 s"
     assert {kv.key: kv.value for kv in failed.values}["contact"] == "lost"
     assert {kv.key: kv.value for kv in diagnostic_array(_status(pending_rebuild=True)).status[0].values}[
         "pending_rebuild"] == "true"
