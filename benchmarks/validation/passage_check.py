@@ -42,7 +42,7 @@ import matplotlib.pyplot as plt
 from railsim_node.instruments import load_instruments  # noqa: E402
 from railsim_node.instruments.instrument_set import probes_for  # noqa: E402
 from railsim_node.passage import Passage, compare, impact_influence_length_m, plan_passage, run_coupled  # noqa: E402
-from railsim_node.passage.plan import site_extent_m  # noqa: E402
+from railsim_node.passage.plan import FLAT_REACH_WAGONS, site_extent_m  # noqa: E402
 from railsim_node.sim import load_scenario  # noqa: E402
 from railsim_node.sim.params import TrainWheel  # noqa: E402
 from railsim_node.sim.simulation import wheel_params  # noqa: E402
@@ -63,8 +63,8 @@ FLAT_LAYOUTS = ("several", "first-wagon", "sparse")
 def flat_wheels(wagons: int, layout: str = "several") -> list[int]:
     """Wheels with a flat. several: wheel 1, the pair across the first coupling (3, 4), and one
     per later wagon; first-wagon: wheels 1 and 3 (wagon 0's second and last axle) only; sparse:
-    wheels 1, 3 and 4 and the second axle of the last wagon but one, so that the wagons in between
-    (from the fourth to the fourth from last) are beyond the flats' reach."""
+    wheels 1, 3 and 4 and the second axle of the last wagon but one, so that wagons 4 to N - 5
+    (counted from 0) are beyond the flats' two-wagon reach."""
     if layout == "first-wagon":
         return [1, 3]
     if layout == "sparse":
@@ -162,18 +162,19 @@ def run_both(plan, sc, cfg, phases: str, workers: int):
 
 def check(wagons: int, friction: float, influence_m: float | None = None, window_reach_m: float | None = None,
           phases: str = "rigid", context_wagons: int = 1, workers: int = 1,
-          flats: str = "several") -> tuple[dict, object, object]:
+          flats: str = "several", flat_reach_wagons: int = FLAT_REACH_WAGONS) -> tuple[dict, object, object]:
     """One comparison; `influence_m` (the study) is every group's L, else each group takes its own
     (the impacts' if it simulates a flat, the static decay's if not)."""
     sc, cfg, _ = scenario(wagons, friction, influence_m, window_reach_m, flats)
     plan = plan_passage(sc, probes_for(cfg, sc), cfg.probe_every, influence_m=influence_m,
-                        context_wagons=context_wagons)
+                        context_wagons=context_wagons, flat_reach_wagons=flat_reach_wagons)
     passage, cpu_passage, coupled, cpu_coupled = run_both(plan, sc, cfg, phases, workers)
     c = compare(passage, coupled)
     worst_signal = max(c["signals"].items(), key=lambda kv: kv[1]["relative"])
     measured = [w for w in c["wheels"] if w["relative"] is not None]
     worst_wheel = max(measured, key=lambda w: abs(w["relative"]))
     out = {"wagons": wagons, "flats": flats, "friction": friction, "phases": phases, "context_wagons": context_wagons,
+           "flat_reach_wagons": flat_reach_wagons,
            "simulated_wagons": [[g.simulated_wheels[0] // 4, g.simulated_wheels[-1] // 4] for g in plan.groups],
            "window_sleepers": sc.track.window_sleepers, "flat_wheels": flat_wheels(wagons, flats),
            "influence_m": plan.influence_m, "groups": group_cost(passage), "coupled": group_cost(coupled)[0],
@@ -256,6 +257,7 @@ def main() -> None:
                     help="wheel phases at a group's start when friction > 0")
     ap.add_argument("--context", type=int, nargs="+", default=[1], help="context wagons on each side")
     ap.add_argument("--flats", default="several", choices=FLAT_LAYOUTS, help="which wheels have a flat")
+    ap.add_argument("--reach", type=int, default=FLAT_REACH_WAGONS, help="the flats' reach in wagons (plan_passage)")
     ap.add_argument("--influence", type=float, nargs="*", default=[], help="influence lengths to study, m")
     ap.add_argument("--study-wagons", type=int, nargs="+", default=[1], help="trains of the influence study")
     ap.add_argument("--output", default="passage_check", help="name of the .json and .png in docs/figures")
@@ -270,7 +272,7 @@ def main() -> None:
                 for context in args.context:
                     cases[f"{wagons}_wagons_friction_{friction}_{phases}_context_{context}"] = check(
                         wagons, friction, phases=phases, context_wagons=context, workers=args.workers,
-                        flats=args.flats)
+                        flats=args.flats, flat_reach_wagons=args.reach)
     study_reach = max(args.influence, default=0.0) + LEAD_M + 3.0
     for wagons in args.study_wagons:
         for length in args.influence:
