@@ -25,7 +25,7 @@ from mcap.writer import CompressionType, Writer
 
 from .. import __version__
 from ..errors import RailsimError
-from . import cdr, schemas
+from . import cdr, chunk_indexes, schemas
 from .qos import qos_list_yaml, qos_to_dict
 
 PROFILE = "ros2"
@@ -67,6 +67,7 @@ class BagWriter:
         self.compression = compression
         self._stream: IO[bytes] = open(self.path, "wb")
         self._writer = Writer(self._stream, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
+        chunk_indexes.install(self._writer)  # a chunk's index costs ~0.1 kB until close, not ~1.5 kB
         self._writer.start(profile=PROFILE, library=LIBRARY)
         for name, data in dict(metadata).items():
             self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
