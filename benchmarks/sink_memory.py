@@ -9,10 +9,10 @@ real-time factor of 0.15) and feeds one sink: `view` the rerun .rrd (RerunSink, 
 memory (RssAnon) from the second simulated second on and its slope per simulated second, and how
 many chunks the file got per simulated second (.rrd messages, or MCAP chunks) and the growth per
 chunk. Beside it, to tell the components apart: the Python heap (tracemalloc, numpy's buffers
-included; --tracemalloc, it slows the run), glibc's heap (mallinfo2: Python's large objects, rclpy,
-the C++ of Fast DDS) and the rest of the anonymous memory (mimalloc: rerun's Rust side and pyarrow;
-Python's small-object arenas). --no-footer: the .rrd without rerun's footer
-(`FileSink(write_footer=False)`), to tell the footer's share apart.
+included; --tracemalloc, it slows the run, and prints the source lines that grew most), glibc's
+heap (mallinfo2: Python's large objects, rclpy, the C++ of Fast DDS) and the rest of the anonymous
+memory (mimalloc: rerun's Rust side and pyarrow; Python's small-object arenas). --no-footer: the
+.rrd without rerun's footer (`FileSink(write_footer=False)`), to tell the footer's share apart.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import numpy as np
 from railsim_node.sim import Simulation, load_scenario
 
 SETTLE_S = 2.0  # sim time before the slope is fitted (JIT, first allocations)
+TOP_GROWTH_LINES = 6  # --tracemalloc: the source lines whose allocations grew most, printed
 
 
 def _anon_mb() -> float:
@@ -122,14 +123,17 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory(prefix="railsim-sink-memory-") as tmp:
         path = Path(tmp) / ("view.rrd" if a.sink == "view" else "run.mcap")
         write, close, chunks = (_view if a.sink == "view" else _recording)(sim, path, a)
-        samples, next_s, cpu_start_s = [], SETTLE_S, None
+        samples, next_s, cpu_start_s, first_snapshot = [], SETTLE_S, None, None
         while sim.time_s < a.sim_s:
             write(sim.step(a.chunk_steps))
             if sim.time_s >= next_s:
+                if a.tracemalloc and first_snapshot is None:  # before the sample: it costs memory
+                    first_snapshot = tracemalloc.take_snapshot()
                 samples.append((sim.time_s, *heaps_mb()))
                 cpu_start_s = time.process_time() if cpu_start_s is None else cpu_start_s
                 next_s += 1.0
         cpu_per_s = (time.process_time() - cpu_start_s) / (sim.time_s - samples[0][0])
+        growth = tracemalloc.take_snapshot().compare_to(first_snapshot, "lineno") if a.tracemalloc else []
         close()
         t, anon, glibc, traced = np.array(samples).T
         per_s = {name: np.polyfit(t, y, 1)[0] for name, y in
@@ -143,6 +147,9 @@ def main(argv=None) -> int:
               f"simulated second")
         print(f"  of which per simulated second: glibc heap {per_s['glibc']:+.4f} MB, the rest (mimalloc, Python's small objects) "
               f"{per_s['rest']:+.4f} MB; Python heap (tracemalloc) {per_s['python']:+.4f} MB")
+        for stat in growth[:TOP_GROWTH_LINES]:
+            print(f"  grew {stat.size_diff / (t[-1] - t[0]) / 1e6:+.4f} MB per simulated second "
+                  f"({stat.count_diff:+d} blocks): {stat.traceback[0]}")
     return 0
 
 
