@@ -29,9 +29,10 @@ CONNECT_TIMEOUT_S = 1.0  # rerun=connect: how long the start waits to see a view
 # larger batches cost a fixed amount instead (the pending snapshots, about 5 MB). The live modes
 # keep the sink's small default batches, which a viewer shows with less delay.
 SAVE_BATCH_FRAMES = 1000
-# The recording's MCAP chunks (uncompressed bytes). The writer keeps each chunk's index (about
-# 1.5 kB with the node's channels) for the summary until the file is closed: 4 MiB chunks keep a
-# quarter of the 1 MiB default's. A SIGKILL still loses at most record_flush_interval_s.
+# The recording's MCAP chunks (uncompressed bytes). The writer keeps each chunk's index (packed,
+# about 0.4 kB with the node's channels: recording/chunk_indexes.py) for the summary until the
+# file is closed: 4 MiB chunks keep a quarter of the 1 MiB default's. A SIGKILL still loses at
+# most record_flush_interval_s.
 RECORD_CHUNK_BYTES = 4 << 20
 
 
