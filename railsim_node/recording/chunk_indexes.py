@@ -66,12 +66,17 @@ class PackedChunkIndexes:
             offset = end
 
 
-def install(writer: Writer) -> PackedChunkIndexes:
-    """Make `writer` keep its chunk indexes packed; before its first chunk is finished."""
+def install(writer: Writer) -> PackedChunkIndexes | None:
+    """Make `writer` keep its chunk indexes packed; before its first chunk is finished. None, and
+    the writer left as it is, where its mcap version keeps them otherwise: the file is the same,
+    only the memory per chunk is mcap's (the test of this module fails on such a version, so it
+    is noticed, while a user's recording still works)."""
     current = getattr(writer, WRITER_ATTRIBUTE, None)
-    if not isinstance(current, list) or current:
-        raise RuntimeError(f"mcap's Writer has no empty list {WRITER_ATTRIBUTE} (mcap version changed?): "
-                           f"railsim_node/recording/chunk_indexes.py must be adapted")
+    if not isinstance(current, list):
+        return None
+    if current:
+        raise RuntimeError(f"mcap's Writer {WRITER_ATTRIBUTE} already holds chunk indexes: "
+                           f"railsim_node/recording/chunk_indexes.py installs before the first chunk")
     packed = PackedChunkIndexes()
     setattr(writer, WRITER_ATTRIBUTE, packed)
     return packed

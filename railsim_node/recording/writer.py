@@ -67,7 +67,7 @@ class BagWriter:
         self.compression = compression
         self._stream: IO[bytes] = open(self.path, "wb")
         self._writer = Writer(self._stream, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
-        chunk_indexes.install(self._writer)  # a chunk's index costs ~0.1 kB until close, not ~1.5 kB
+        chunk_indexes.install(self._writer)  # a chunk's index costs ~0.3-0.5 kB until close, not ~1.5-2.6 kB
         self._writer.start(profile=PROFILE, library=LIBRARY)
         for name, data in dict(metadata).items():
             self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})
