@@ -50,6 +50,8 @@ WAGON_WHEELS = 4
 # versus the coupled train", influence study): on Tab. 1's track, whose rail has no damping of its
 # own, the waves of an impact this far away are below 0.5 % of the site's peak (the rail foot's
 # acceleration, the slowest to decay); a track with other damping needs its own measurement.
+# Relative to a round wheel's own detector load those waves are still about 1 % (docs/validation.md,
+# "Ten wagons": wheels crossing the site more than 40 m behind a flat read up to 1.3 % high).
 IMPACT_INFLUENCE_M = 40.0
 MAX_INFLUENCE_M = 200.0
 MAX_CONTEXT_WAGONS = 10
