@@ -277,7 +277,8 @@ def main() -> None:
     for wagons in args.study_wagons:
         for length in args.influence:
             cases[f"{wagons}_wagons_friction_0_influence_{length}_m"] = check(wagons, 0.0, length, study_reach,
-                                                                              workers=args.workers)
+                                                                              workers=args.workers, flats=args.flats,
+                                                                              flat_reach_wagons=args.reach)
     outs = {key: c[0] for key, c in cases.items()}
     save_json(f"{args.output}.json", outs)
     plot(cases, args.output)

@@ -616,6 +616,11 @@ class Scene:
             for layer in range(3):
                 send(f"plots/soil_acceleration/sleeper_{n}_layer_{layer + 1}", se.soil_acceleration_m_s2[:, j, layer])
         self.samples_logged += len(se)
+        if self._room is not None:
+            # As after the snapshots: nothing left pending in rerun's writer, so when the room runs
+            # out the file's close writes only its footer (pending plots could overflow the reserve).
+            self._flush()
+            self._room.grown()
 
     def _flush(self) -> None:
         """Wait until rerun's file writer has the data. It writes from its own thread and, when a
