@@ -5,8 +5,7 @@ A group's core is `wagons_per_group` whole wagons; it is simulated together with
 coupling (end axles 3.42 m apart at the defaults: an impact's waves change the neighbour's
 contact force, and the neighbour's bowl the impact) is in the group's own contact forces; near a
 flat the context reaches `FLAT_REACH_WAGONS` wagons, as far as an impact's waves still change
-contact forces. Whole
-wagons: couplers carry no vertical force, while the car body couples the two bogies of a wagon (a
+contact forces. Whole wagons: couplers carry no vertical force, while the car body couples the two bogies of a wagon (a
 bogie cut out of its wagon would carry a different load). Only the core's contact forces drive the
 group's share of the site's probes: a linear state of the track stepped alongside
 (`Simulation(probe_wheels=...)`), so the shares of all groups add up to the track's response to
@@ -237,23 +236,21 @@ def plan_passage(sc: Scenario, probes: tuple[Probe, ...], probe_every: int = 1, 
 
     Each group's core (`wagons_per_group` wagons) is simulated with up to `context_wagons` wagons
     on each side as context, with every wagon within `flat_reach_wagons` of the core that has a
-    flat, and with every wagon within that reach if the core has a flat: their wheels load the track the core's wheels run on, but only the core's contact
-    forces drive the group's share of the probes (`Simulation(probe_wheels=...)`)."""
+    flat, and with every wagon within that reach if the core has a flat: their wheels load the
+    track the core's wheels run on, but only the core's contact forces drive the group's share of
+    the probes (`Simulation(probe_wheels=...)`)."""
     if sc.train.layout not in ("train", "wagon"):
         raise ParameterError(f"train.layout: {sc.train.layout!r}; a passage needs 'train' or 'wagon'")
     n_wagons = sc.train.wagons if sc.train.layout == "train" else 1
     if not isinstance(wagons_per_group, int) or not 1 <= wagons_per_group <= n_wagons:
         raise ParameterError(f"wagons_per_group: {wagons_per_group!r} is outside the allowed range [1, {n_wagons}]")
-    if not isinstance(context_wagons, int) or not 0 <= context_wagons <= MAX_CONTEXT_WAGONS:
-        raise ParameterError(f"context_wagons: {context_wagons!r} is outside the allowed range [0, {MAX_CONTEXT_WAGONS}]")
+    _check_wagons("context_wagons", context_wagons)
+    _check_wagons("flat_reach_wagons", flat_reach_wagons)
     if sc.track.gap_sleepers:
         raise ParameterError("track.gap_sleepers: hanging sleepers make the track nonlinear, so a passage "
                              "cannot be superposed from groups; allowed: []")
     if influence_m is not None and not 0.0 < influence_m <= MAX_INFLUENCE_M:
         raise ParameterError(f"passage influence_m: {influence_m:.3g} m is outside the allowed range (0, {MAX_INFLUENCE_M:g}]")
-    if not isinstance(flat_reach_wagons, int) or not 0 <= flat_reach_wagons <= MAX_CONTEXT_WAGONS:
-        raise ParameterError(f"flat_reach_wagons: {flat_reach_wagons!r} is outside the allowed range "
-                             f"[0, {MAX_CONTEXT_WAGONS}]")
     site = site_extent_m(probes, sc.track.sleeper_spacing_m)
     wheels = wheel_params(sc)
     flat_wagons = sorted({i // WAGON_WHEELS for i, w in enumerate(wheels) if w.flats})
@@ -263,6 +260,11 @@ def plan_passage(sc: Scenario, probes: tuple[Probe, ...], probe_every: int = 1, 
         simulated = _simulated_wagons(core, n_wagons, context_wagons, flat_wagons, flat_reach_wagons)
         groups.append(_group(sc, g, core, simulated, wheels, site, influence_m, probe_every))
     return PassagePlan(sc, tuple(groups), site, len(wheels))
+
+
+def _check_wagons(name: str, value) -> None:
+    if not isinstance(value, int) or not 0 <= value <= MAX_CONTEXT_WAGONS:
+        raise ParameterError(f"{name}: {value!r} is outside the allowed range [0, {MAX_CONTEXT_WAGONS}]")
 
 
 def _simulated_wagons(core: range, n_wagons: int, context_wagons: int, flat_wagons: list[int],

@@ -500,9 +500,7 @@ class Scene:
         bodies = self._log_vehicle_bodies(fr, index)
         self._log_suspension(fr, index, axle_z, bodies)
         self.frames_logged += f
-        if self._room is not None:
-            self._flush()  # a file rerun failed to write stops the run here
-            self._room.grown()
+        self._flush_to_watched_disk()
         return f
 
     def _log_rail(self, fr: Frames, index: list) -> None:
@@ -616,9 +614,13 @@ class Scene:
             for layer in range(3):
                 send(f"plots/soil_acceleration/sleeper_{n}_layer_{layer + 1}", se.soil_acceleration_m_s2[:, j, layer])
         self.samples_logged += len(se)
+        self._flush_to_watched_disk()
+
+    def _flush_to_watched_disk(self) -> None:
+        """After each batch (snapshots or plots) on a watched disk: nothing is left pending in
+        rerun's writer, so when the room runs out the file's close writes only its footer, and a
+        file rerun failed to write stops the run here."""
         if self._room is not None:
-            # As after the snapshots: nothing left pending in rerun's writer, so when the room runs
-            # out the file's close writes only its footer (pending plots could overflow the reserve).
             self._flush()
             self._room.grown()
 
