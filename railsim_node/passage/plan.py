@@ -45,13 +45,14 @@ from ..sim.wheel import initial_rotation_rad
 
 DEFAULT_TOLERANCE = 1e-3
 WAGON_WHEELS = 4
-# How far a flat's impact still reaches the site's signals (docs/validation.md, "Decomposed passage
-# versus the coupled train", influence study): on Tab. 1's track, whose rail has no damping of its
-# own, the waves of an impact this far away are below 0.5 % of the site's peak (the rail foot's
-# acceleration, the slowest to decay); a track with other damping needs its own measurement.
-# Relative to a round wheel's own detector load those waves are still about 1 % (docs/validation.md,
-# "Ten wagons": wheels crossing the site more than 40 m behind a flat read up to 1.3 % high).
-IMPACT_INFLUENCE_M = 40.0
+# How far a flat's impact still reaches the site (docs/validation.md, "Decomposed passage versus the
+# coupled train"). On Tab. 1's track, whose rail has no damping of its own, the waves of an impact
+# 40 m away are below 0.5 % of the site's peak (influence study), but a round wheel's own detector
+# load is a fraction of that peak: wheels crossing the site 38-64 m behind a flat read up to 1.3 %
+# high at 40 m ("Ten wagons"). The missed waves decay about e-fold per 10 m, so the length is
+# chosen against the smallest wheel load, not the site's peak; a track with other damping needs its
+# own measurement.
+IMPACT_INFLUENCE_M = 55.0
 MAX_INFLUENCE_M = 200.0
 MAX_CONTEXT_WAGONS = 10
 # Impacts couple wagons this far apart: a group also simulates every wagon with a flat within this

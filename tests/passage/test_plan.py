@@ -236,7 +236,7 @@ def test_only_groups_simulating_a_flat_take_the_impacts_influence_length():
     context, or within the flats' reach) run over the impacts' reach in a window sized for it;
     wagon 3, round with round context, over the static decay in the scenario's own window, which
     holds the site from there."""
-    from railsim_node.passage.plan import IMPACT_INFLUENCE_M
+    from railsim_node.passage.plan import FLAT_CLEARANCE_RAD, IMPACT_INFLUENCE_M
     sc = train(4, "vehicle.start_position_m=-60.0", f"train.wheels=[{{index: 1, flats: [{FLAT}]}}]")
     plan = plan_of(sc)
     static = influence_length_m(sc)
@@ -245,10 +245,13 @@ def test_only_groups_simulating_a_flat_take_the_impacts_influence_length():
     assert plan.influence_m == IMPACT_INFLUENCE_M
     lo, hi = plan.site_m
     v, dt, x0 = sc.vehicle.speed_m_s, sc.solver.dt_s, sc.vehicle.start_position_m
+    # A group starts earlier while its flat is at the rail: by at most the flat's arc with the
+    # clearance on both sides, and the step back that crosses it.
+    backed_off_m = 0.06 + 4 * FLAT_CLEARANCE_RAD * sc.wheel.radius_m
     for g in plan.groups:
         lead = x0 + g.wheel_offset_m[0] + v * g.start_step * dt
         last = x0 + g.wheel_offset_m[-1] + v * g.end_step * dt
-        assert lo - g.influence_m - v * dt <= lead <= lo - g.influence_m
+        assert lo - g.influence_m - backed_off_m <= lead <= lo - g.influence_m
         assert hi + g.influence_m <= last <= hi + g.influence_m + v * dt
         reach = (g.scenario.track.window_sleepers // 2) * sc.track.sleeper_spacing_m
         assert reach >= g.influence_m + hi - lo
