@@ -38,7 +38,7 @@ same wagons), and both the window and the replay as a round group gets them; wit
 build the simulation (factorisation, columns) and Newton's iterations a step.
 
 `--bound` gives a LOWER BOUND on the CPU of any decomposition of this model for the 60-wagon case:
-every wheel stepped only while it is within its own influence length of the site (40 m with a flat,
+every wheel stepped only while it is within its own influence length of the site (55 m with a flat,
 the static decay's without), each wheel-step at the marginal CPU of one more wheel in a step (the
 slope over 1, 2 and 3 round wagons alone, with no context and no replay, in the window a flat group
 gets), and nothing for the window, the context wagons or the replay; so the passage's ratio can be
@@ -270,7 +270,7 @@ def _best_us_per_step(scenario, steps: int, rounds: int) -> float:
 
 def bound(steps: int, rounds: int, wagons: int = 60, dt_s: float = 1e-5) -> dict:
     """A LOWER BOUND on the CPU of any decomposition of this model for the N-wagon case: every wheel
-    stepped only while it is within its own influence length of the site (40 m with a flat, the
+    stepped only while it is within its own influence length of the site (55 m with a flat, the
     static decay's without), at the marginal CPU of one more wheel in a step (the slope of 1, 2
     and 3 round wagons alone, no context, no replay, in the window a flat group gets), with no cost
     for the window, the context wagons or anything else."""

@@ -8,7 +8,7 @@ with 60 mm sharp flats on several wheels, among them the last wheel of wagon 0 a
 wagon 1 (neighbouring bogies of two coupled wagons, 3.42 m apart), each timed to hit inside the
 site (`--flats several`); `--flats first-wagon` puts them on wheels 1 and 3 of wagon 0 only, so
 the wagons beyond its context are round groups, run over the static decay's influence length
-(6.1 m) while the groups holding a flat run over the impacts' (40 m). The coupled model starts
+(6.1 m) while the groups holding a flat run over the impacts' (55 m). The coupled model starts
 3.5 m (more than a flat's revolution) before the first group, whose core's leading wheel enters
 the impacts' influence length L before the site, and runs to the passage's end; both models get
 a window that reaches L + 3.5 m + the site's length ahead of and behind the wheels (the round
@@ -57,14 +57,17 @@ CRIB_CENTRES = (1.5, 2.5, 3.5, 4.5)  # mid-crib 1..4, in sleeper spacings
 FLAT = "{length_m: 0.06, angle_deg: 0.0, shape: sharp, depth_m: 0.0}"
 
 
-FLAT_LAYOUTS = ("several", "first-wagon", "sparse")
+FLAT_LAYOUTS = ("several", "first-wagon", "sparse", "none")
 
 
 def flat_wheels(wagons: int, layout: str = "several") -> list[int]:
     """Wheels with a flat. several: wheel 1, the pair across the first coupling (3, 4), and one
     per later wagon; first-wagon: wheels 1 and 3 (wagon 0's second and last axle) only; sparse:
     wheels 1, 3 and 4 and the second axle of the last wagon but one, so that wagons 4 to N - 5
-    (counted from 0) are beyond the flats' two-wagon reach."""
+    (counted from 0) are beyond the flats' two-wagon reach; none: a round train (every group over
+    the static decay's influence length, the coupled train still starting the impacts' L before)."""
+    if layout == "none":
+        return []
     if layout == "first-wagon":
         return [1, 3]
     if layout == "sparse":
@@ -81,7 +84,7 @@ def scenario(wagons: int, friction: float, influence_m: float | None = None, win
              flats: str = "several"):
     """The train, its instrument configuration and L (the default for a train with flats if None)."""
     common = ["train.layout=train", f"train.wagons={wagons}", "solver.dt_s=1e-5", f"vehicle.speed_kmh={SPEED_KMH}",
-              f"contact.friction_coefficient={friction}"]
+              f"contact.friction_coefficient={friction}", "solver.initial_state=rolling"]
     cfg = load_instruments(None)
     probe = load_scenario(None, common)  # the paper's flat on the leading wheel: a train with flats
     length = impact_influence_length_m(probe) if influence_m is None else influence_m
@@ -191,7 +194,7 @@ def check(wagons: int, friction: float, influence_m: float | None = None, window
 
 def label(out: dict) -> str:
     phase = f" {out['phases']}" if out["friction"] else ""
-    flats = {"first-wagon": " flats on wagon 0", "sparse": " sparse flats"}.get(out.get("flats"), "")
+    flats = {"first-wagon": " flats on wagon 0", "sparse": " sparse flats", "none": " round"}.get(out.get("flats"), "")
     return (f"{out['wagons']}w{flats} mu {out['friction']:g}{phase}\n"
             f"L {'/'.join(f'{g:.1f}' for g in sorted({x['influence_m'] for x in out['groups']}))} m "
             f"ctx {out['context_wagons']}")

@@ -74,6 +74,7 @@ solver:
   hht_alpha: -0.05                      # open: numerical damping of the highest modes
   newton_tol_m: 1.0e-11
   newton_max_iter: 30
+  initial_state: static                 # open: static (at rest) or rolling (moving with the wheels)
 output:
   rate_hz: 10000.0
   field_rate_hz: 2000.0                 # whole-track snapshots (3D view, rail profile topic); 0 = none

@@ -46,12 +46,12 @@ from ..sim.wheel import initial_rotation_rad
 DEFAULT_TOLERANCE = 1e-3
 WAGON_WHEELS = 4
 # How far a flat's impact still reaches the site (docs/validation.md, "Decomposed passage versus the
-# coupled train"). On Tab. 1's track, whose rail has no damping of its own, the waves of an impact
-# 40 m away are below 0.5 % of the site's peak (influence study), but a round wheel's own detector
-# load is a fraction of that peak: wheels crossing the site 38-64 m behind a flat read up to 1.3 %
-# high at 40 m ("Ten wagons"). The missed waves decay about e-fold per 10 m, so the length is
-# chosen against the smallest wheel load, not the site's peak; a track with other damping needs its
-# own measurement.
+# coupled train"). On Tab. 1's track, whose rail has no damping of its own, an impact's waves decay
+# slowly: on the rail-foot acceleration about e-fold per 10 m (influence study), on the cribs' load
+# about e-fold per 60 m ("Ten wagons": when a flat group ends, the waves it takes with it are
+# 0.89 % of crib 5's peak at 40 m and 0.70 % at 55 m; a round wheel crossing the site then reads
+# 1.27 % and 1.12 % high). 55 m is a compromise of accuracy and cost, not a length beyond which
+# nothing is missed; a track with other damping needs its own measurement.
 IMPACT_INFLUENCE_M = 55.0
 MAX_INFLUENCE_M = 200.0
 MAX_CONTEXT_WAGONS = 10
@@ -204,6 +204,8 @@ def _group_scenario(sc: Scenario, wagons: int, wheels: list[WheelParams], indice
         wheel=dataclasses.replace(sc.wheel, flats=()),
         vehicle=dataclasses.replace(sc.vehicle, start_position_m=start_m),
         track=dataclasses.replace(sc.track, window_sleepers=window_sleepers),
+        # A group's start is inside the passage: it must not send a start transient to the site.
+        solver=dataclasses.replace(sc.solver, initial_state="rolling"),
         output=dataclasses.replace(sc.output, field_rate_hz=0.0))
 
 

@@ -208,7 +208,7 @@ def _group_failure(g: WheelGroup, exc: SimulationError, dt_s: float) -> Simulati
 def _earliest_starts(plan: PassagePlan) -> list[int]:
     """Per group g, the earliest start of groups g, g + 1, ... (and the passage's end after the
     last): once the groups before g are in, the passage is final up to it. Not simply group g's
-    start: a group's start depends on its influence length, so a flat group (40 m) starts before
+    start: a group's start depends on its influence length, so a flat group (55 m) starts before
     the round ones (6.1 m) up to two wagons ahead of it."""
     earliest = [plan.end_step]
     for g in reversed(plan.groups):

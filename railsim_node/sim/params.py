@@ -448,6 +448,11 @@ class SolverParams(_Validated):
     hht_alpha: float = num(-0.05, -1.0 / 3.0, 0.0, doc="HHT-alpha; 0 is the trapezoidal rule")
     newton_tol_m: float = num(1e-11, 1e-16, 1e-6)
     newton_max_iter: int = num(30, 1, 1000)
+    # The state at t = 0: static, the equilibrium at rest (the paper's start, that of every
+    # validated single run); rolling, the equilibrium moving with the wheels at speed, which sends
+    # no start transient through the track (a passage's wheel groups start this way: their starts
+    # are inside the passage; docs/validation.md, "A round group's start").
+    initial_state: Literal["static", "rolling"] = "static"
 
 
 @dataclass(frozen=True)

@@ -43,6 +43,12 @@ CHAIN_MAX = 4
 CONTACT_ZONE_MARGIN_M = 0.02
 # What the precomputed columns of K_eff^-1 and the local buffers may take (docs/performance.md).
 MEMORY_LIMIT_BYTES = 4 * 2**30
+# solver.initial_state = rolling: the state at t = 0 is the equilibrium rolling steadily with the
+# wheels, u(t) = U(x0 + V t), not at rest: a bowl at rest that must suddenly move at V sends a start transient to the site (a round
+# group started 6.1 m before it: the rail-foot acceleration 3 times its own peak; docs/validation.md,
+# "A round group's start"). v = V dU/dx and a = V^2 d2U/dx2, by central differences over this
+# shift of the wheels: short against the rail's decay length (0.84 m), long against Newton's 1e-13 m.
+ROLLING_SHIFT_M = 5e-3
 
 
 def wheel_params(sc: Scenario) -> list[WheelParams]:
@@ -208,6 +214,25 @@ class SimState:
 
 
 INDEX = ker.INDEX
+
+
+def _rolling(speed_m_s: float, shift_m: float, behind: np.ndarray, here: np.ndarray, ahead: np.ndarray):
+    """Velocity and acceleration of a state that rolls with the wheels, from its equilibria with
+    the wheels shift_m behind, here and ahead."""
+    v = speed_m_s * (ahead - behind) / (2.0 * shift_m)
+    a = speed_m_s ** 2 * (ahead - 2.0 * here + behind) / shift_m ** 2
+    return v, a
+
+
+def _rolling_passes(quasi_static, corrected, motion):
+    """Equilibria of a state rolling steadily with the wheels, by one correction: the quasi-static
+    equilibria (quasi_static(j): the wheels shifted j shifts, j = -2..2) give the state's motion
+    (motion(behind, here, ahead) -> v, a), whose inertia and damping are then put back as a load
+    (corrected(j, v, a), j = -1..1), so that M a + C v + K u = F holds at t = 0 to second order in
+    V / c (c the track's wave speeds) instead of first. Both passes' results, by j."""
+    first = {j: quasi_static(j) for j in range(-2, 3)}
+    second = {j: corrected(j, *motion(first[j - 1], first[j], first[j + 1])) for j in (-1, 0, 1)}
+    return first, second
 
 
 def _csr(m: sp.csr_matrix) -> kt.Csr:
@@ -598,19 +623,105 @@ class Simulation:
         return phi, jac
 
     def _static_state(self) -> SimState:
-        """Static equilibrium of vehicle and track at t = 0 (Newton on the full sparse system)."""
-        sc, sys_ = self.scenario, self.system
+        """Vehicle and track at t = 0 (`solver.initial_state`): in equilibrium at rest, or rolling
+        steadily with the wheels at the scenario's speed (`ROLLING_SHIFT_M`)."""
+        sc = self.scenario
         theta0 = np.array([initial_rotation_rad(w, sc.vehicle.speed_m_s) for w in self.wheels])
-        origin = self._origin0
-        u = self._static_guess()
-        m, local = self._local_geometry(u, self._wheel_x0, theta0, origin)
+        if sc.solver.initial_state == "static":
+            return self._state_at_rest(theta0)
+        speed, d = sc.vehicle.speed_m_s, ROLLING_SHIFT_M
+        # The track and the contact masses follow the rolling wheels; the sprung masses above them,
+        # far below the sleeper-passing frequency, do not: they start at rest.
+        follows = np.zeros(self.system.n_dofs)
+        follows[:self.system.dofs.n_track] = 1.0
+        follows[self.system.dofs.contact] = 1.0
+
+        track = np.arange(self.system.dofs.n_track)
+        track_lu = spla.splu(self.system.stiffness[track][:, track].tocsc())  # no stiffness couples track and vehicle
+
+        def solve(j: int, extra: np.ndarray | None):
+            # The wheels move, they do not turn: a flat at the rail at t = 0 stays where it was.
+            u, fnl, local = self._equilibrium(self._wheel_x0 + j * d, theta0, extra)
+            # The track part as the same linear function of its loads as the replay's: the replays of
+            # complementary wheels then add up to it to rounding, not to Newton's tolerance (which
+            # the second differences multiply by (V / d)^2).
+            u[track] = track_lu.solve((self._load + fnl if extra is None else self._load + extra + fnl)[track])
+            return u, fnl, local
+
+        def rolled(*states):
+            v, a = _rolling(speed, d, *(r[0] for r in states))
+            return follows * v, follows * a
+
+        first, second = _rolling_passes(lambda j: solve(j, None),
+                                        lambda j, v, a: solve(j, self._motion_load(v, a)), rolled)
+        v, a = rolled(second[-1], second[0], second[1])
+        u, fnl, local = second[0]
+        st = self._initial(u, v, a, fnl, local, theta0)
+        if self._probe_mask is not None:
+            self._replay_rolling(st, first, second, track_lu)
+        return st
+
+    def _state_at_rest(self, theta0: np.ndarray) -> SimState:
+        u, fnl, local = self._equilibrium(self._wheel_x0, theta0)
+        st = self._initial(u, np.zeros_like(u), np.zeros_like(u), fnl, local, theta0)
+        if self._probe_mask is not None:
+            track = np.arange(self.system.dofs.n_track)
+            st.replay_u, st.replay_v, st.replay_a = (np.zeros(self.system.n_dofs) for _ in range(3))
+            st.replay_fnl = self._probe_forces(fnl, local)
+            st.replay_u[track] = spla.spsolve(self.system.stiffness[track][:, track].tocsc(), st.replay_fnl[track])
+        return st
+
+    def _initial(self, u, v, a, fnl, local, theta0) -> SimState:
+        # local.delta: the candidates' penetrations at u, the others' under the guess (all far from contact).
+        st = SimState(u=u, v=v, a=a, fnl=fnl, wheel_x=self._wheel_x0.copy(),
+                      wheel_theta=theta0, wheel_omega=self._speed / self._radii,
+                      delta_prev=local.delta.copy(), window_origin_m=self._origin0)
+        st.stats_w = np.zeros((self.n_wheels, ker.S_WHEEL_FIELDS))
+        st.stats_w[:, ker.S_LOSS_START] = -1.0
+        st.stats_g = np.zeros(ker.G_FIELDS)
+        return st
+
+    def _motion_load(self, v: np.ndarray, a: np.ndarray, dofs: np.ndarray | None = None) -> np.ndarray:
+        """The load that the inertia and damping of a motion v, a put on the state (on `dofs` only,
+        their motion given, if not None)."""
+        m, c = self.system.mass, self.system.damping
+        if dofs is not None:
+            m, c = m[dofs][:, dofs], c[dofs][:, dofs]
+        return -(m @ a + c @ v)
+
+    def _replay_rolling(self, st: SimState, first: dict, second: dict, track_lu) -> None:
+        """The replay state at t = 0 (the track alone under the probe wheels' forces) rolling the
+        same way, with the forces of the same equilibria, so that the replays of the groups still
+        add up to the track's part of the whole state."""
+        speed, d = self.scenario.vehicle.speed_m_s, ROLLING_SHIFT_M
+        track = np.arange(self.system.dofs.n_track)
+
+        def replay(j: int, extra: np.ndarray | None):
+            f = self._probe_forces(*(first if extra is None else second)[j][1:])[track]
+            return track_lu.solve(f if extra is None else f + extra)
+
+        _, replays = _rolling_passes(lambda j: replay(j, None),
+                                     lambda j, v, a: replay(j, self._motion_load(v, a, track)),
+                                     lambda *states: _rolling(speed, d, *states))
+        v, a = _rolling(speed, d, replays[-1], replays[0], replays[1])
+        st.replay_u, st.replay_v, st.replay_a = (np.zeros(self.system.n_dofs) for _ in range(3))
+        st.replay_u[track], st.replay_v[track], st.replay_a[track] = replays[0], v, a
+        st.replay_fnl = self._probe_forces(st.fnl, second[0][2])
+
+    def _equilibrium(self, wheel_x: np.ndarray, wheel_theta: np.ndarray, extra_load_n: np.ndarray | None = None):
+        """Static equilibrium with the wheels at wheel_x under gravity and extra_load_n (Newton on
+        the full sparse system): the state u, the local forces, and the local set they act on."""
+        sys_, origin = self.system, self._origin0
+        u = self._static_guess(wheel_x)
+        load = self._load if extra_load_n is None else self._load + extra_load_n
+        m, local = self._local_geometry(u, wheel_x, wheel_theta, origin)
         loc = local.loc_dofs[:m].astype(np.int64)
         k = sys_.stiffness.tocsc()
         for _ in range(60):
             phi, jac = self._static_forces(u, m, local, origin)
             fnl = np.zeros(sys_.n_dofs)
             fnl[loc] = phi
-            resid = k @ u - self._load - fnl
+            resid = k @ u - load - fnl
             rows, cols = np.nonzero(jac)  # the same matrix as all m x m entries (sparse sums drop zeros)
             j = k - sp.csc_matrix((jac[rows, cols], (loc[rows], loc[cols])), shape=k.shape)
             du = spla.spsolve(j.tocsc(), -resid)
@@ -622,38 +733,25 @@ class Simulation:
         phi, _ = self._static_forces(u, m, local, origin)
         fnl = np.zeros(sys_.n_dofs)
         fnl[loc] = phi
-        # local.delta: the candidates' penetrations at u, the others' under the guess (all far from contact).
-        st = SimState(u=u, v=np.zeros_like(u), a=np.zeros_like(u), fnl=fnl, wheel_x=self._wheel_x0.copy(),
-                      wheel_theta=theta0, wheel_omega=self._speed / self._radii,
-                      delta_prev=local.delta.copy(), window_origin_m=origin)
-        st.stats_w = np.zeros((self.n_wheels, ker.S_WHEEL_FIELDS))
-        st.stats_w[:, ker.S_LOSS_START] = -1.0
-        st.stats_g = np.zeros(ker.G_FIELDS)
-        if self._probe_mask is not None:
-            self._replay_static(st, local)
-        return st
+        return u, fnl, local
 
-    def _replay_static(self, st: SimState, local: kt.LocalSet) -> None:
-        """The replay state at t = 0: at rest under the probe wheels' rail forces of the static
-        equilibrium (the whole state's track part is at rest under every wheel's)."""
+    def _probe_forces(self, fnl: np.ndarray, local: kt.LocalSet) -> np.ndarray:
+        """The probe wheels' share of the local forces on the track."""
         dofs = self.system.dofs
-        fnl = np.zeros(self.system.n_dofs)
+        out = np.zeros(self.system.n_dofs)
         for w in np.flatnonzero(self._probe_mask):
             loc = local.loc_dofs[local.bounds[w]:local.bounds[w + 1]].astype(np.int64)
             loc = loc[loc != dofs.contact[w]]
-            fnl[loc] = st.fnl[loc]
-        track = np.arange(dofs.n_track)
-        st.replay_u = np.zeros_like(fnl)
-        st.replay_u[track] = spla.spsolve(self.system.stiffness[track][:, track].tocsc(), fnl[track])
-        st.replay_v, st.replay_a, st.replay_fnl = np.zeros_like(fnl), np.zeros_like(fnl), fnl
+            out[loc] = fnl[loc]
+        return out
 
-    def _static_guess(self) -> np.ndarray:
+    def _static_guess(self, wheel_x: np.ndarray) -> np.ndarray:
         """Track under the static wheel loads, the vehicle hung on the contact points above it."""
         sys_, dofs = self.system, self.system.dofs
         track = np.arange(dofs.n_track)
         f = np.zeros(sys_.n_dofs)
         h = sys_.element_m
-        for w, x in enumerate(self._wheel_x0):
+        for w, x in enumerate(wheel_x):
             e = int(x // h)
             n = np.array(shape_values(x / h - e, h, sys_.element.shear_parameter))
             f[[dofs.rail_w[e], dofs.rail_theta[e], dofs.rail_w[e + 1], dofs.rail_theta[e + 1]]] += \
@@ -662,7 +760,7 @@ class Simulation:
         k_track = sys_.stiffness[track][:, track].tocsc()
         u[track] = spla.spsolve(k_track, f[track])
         contact = np.empty(self.n_wheels)
-        for w, x in enumerate(self._wheel_x0):
+        for w, x in enumerate(wheel_x):
             rail = ker.rail_field_at(x, self._rail, u)
             contact[w] = rail + (self.static_wheel_load_n[w] / self._hertz[w]) ** (2 / 3)
         u[dofs.vehicle] = self.vehicle.hang_on(contact)

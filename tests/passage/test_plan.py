@@ -156,7 +156,7 @@ def test_superposition_places_each_group_at_its_offset_and_streams():
 
 
 def test_groups_starting_out_of_train_order_are_merged_exactly():
-    """Flats on the last wagon of five: its group and the two within the flats' reach (40 m) start
+    """Flats on the last wagon of five: its group and the two within the flats' reach (55 m) start
     before the round groups ahead of them (6.1 m), so the passage is final only up to the
     earliest start of the groups still to come, not up to the next group's."""
     sc = train(5, "vehicle.start_position_m=-20.0", f"train.wheels=[{{index: 17, flats: [{FLAT}]}}]")

@@ -38,6 +38,7 @@ def train(wagons: int, lead_m: float, flats: dict[int, float], friction: float =
                        for w, x in flats.items())
     sc = load_scenario(None, [
         "train.layout=train", f"train.wagons={wagons}", "solver.dt_s=1e-5", "wheel.flats=[]",
+        "solver.initial_state=rolling",  # the coupled model starts as the groups do
         f"contact.friction_coefficient={friction}", f"track.window_sleepers={window}",
         f"vehicle.start_position_m={x0}", f"train.wheels=[{wheels}]"])
     return sc, plan_passage(sc, probes, CONFIG.probe_every, influence_m=influence_m)
@@ -108,8 +109,8 @@ def test_round_groups_over_the_static_decay_give_the_passage_of_impact_length_gr
     impacts' reach, wagon 2 (round, round context) over the static decay's, a run a quarter as
     long that starts later relative to its wheels. The merged passage is the one whose every
     group runs over the impacts' reach (the design before) to within half the 1 % criteria (the
-    budget the impacts' influence length leaves to the rest; the round group's start is its one
-    source of difference: a transient through the pads and sleepers). Not
+    budget the impacts' influence length leaves to the rest; the round group's shorter run is its
+    one source of difference: it starts rolling, and its end cuts the sleepers' ringing). Not
     against the coupled train: this case misses the criteria with either design, by the same
     amount (docs/validation.md, "Round groups beyond the flats' context")."""
     from railsim_node.passage.plan import IMPACT_INFLUENCE_M
@@ -137,16 +138,27 @@ def test_round_groups_over_the_static_decay_give_the_passage_of_impact_length_gr
         assert s["relative"] < 5e-3, (name, s)
 
 
-def short_group(wagons: int, context_wagons: int, steps: int = 3000):
+def short_group(wagons: int, context_wagons: int, initial_state: str, steps: int = 3000):
     sc, plan = train(wagons, 0.0, {3: CRIB_M[0], 4: CRIB_M[1]}, influence_m=2.0)
     plan = plan_passage(sc, probes_for(CONFIG, sc), CONFIG.probe_every, influence_m=2.0,
                         context_wagons=context_wagons, flat_reach_wagons=context_wagons)  # 0: no context at all
-    return sc, plan, [dataclasses.replace(t, n_steps=steps) for t in Passage(plan, CONFIG).tasks()]
+    tasks = [dataclasses.replace(t, n_steps=steps, scenario=dataclasses.replace(
+        t.scenario, solver=dataclasses.replace(t.scenario.solver, initial_state=initial_state)))
+        for t in Passage(plan, CONFIG).tasks()]
+    return sc, plan, tasks
 
 
-def test_a_group_without_context_reads_the_whole_track():
+# The replay is exact to rounding from a start at rest. From a rolling start (a group's) its
+# velocity and acceleration at t = 0 are second differences over ROLLING_SHIFT_M of equilibria
+# whose track parts agree to the rounding of an ill-conditioned solve (about 1e-12 m here), which
+# they multiply by (V / shift)^2: measured 5e-8 of a channel's peak.
+REPLAY_EXACT = {"static": 1e-9, "rolling": 1e-6}
+
+
+@pytest.mark.parametrize("initial_state", ["static", "rolling"])
+def test_a_group_without_context_reads_the_whole_track(initial_state):
     """No context: the probes read the whole track state, which is the replay of every wheel's forces."""
-    sc, plan, tasks = short_group(2, 0)
+    sc, plan, tasks = short_group(2, 0, initial_state)
     task = tasks[0]
     assert task.probe_wheels is None
     with warnings.catch_warnings():
@@ -156,11 +168,12 @@ def test_a_group_without_context_reads_the_whole_track():
         replayed = sim.step(task.n_steps).probe_values
     peak = np.abs(whole).max(axis=0)
     assert (peak > 0).all()
-    assert np.abs(replayed - whole).max(axis=0) / peak == pytest.approx(0, abs=1e-9)
+    assert np.abs(replayed - whole).max(axis=0) / peak == pytest.approx(0, abs=REPLAY_EXACT[initial_state])
 
 
-def test_context_wheels_are_kept_out_of_the_sum():
-    sc, plan, tasks = short_group(2, 1)
+@pytest.mark.parametrize("initial_state", ["static", "rolling"])
+def test_context_wheels_are_kept_out_of_the_sum(initial_state):
+    sc, plan, tasks = short_group(2, 1, initial_state)
     assert [g.wheels for g in plan.groups] == [(0, 1, 2, 3), (4, 5, 6, 7)]
     assert [t.probe_wheels for t in tasks] == [(0, 1, 2, 3), (4, 5, 6, 7)]
     with warnings.catch_warnings():
@@ -172,7 +185,7 @@ def test_context_wheels_are_kept_out_of_the_sum():
     assert [w["offset_m"] for w in core.wheels] == [w["offset_m"] for w in whole.wheels[:4]]
     peak = np.abs(whole.probe_values).max(axis=0)
     assert np.abs(core.probe_values + context.probe_values - whole.probe_values).max(axis=0) / peak == \
-        pytest.approx(0, abs=1e-9)
+        pytest.approx(0, abs=REPLAY_EXACT[initial_state])
     assert (np.abs(context.probe_values).max(axis=0) / peak > 0.05).any()  # the context does load the track
 
 
