@@ -482,9 +482,11 @@ def test_a_second_worker_death_fails_the_passage_in_one_line_and_the_node_stays_
 # 1e-4 but not at a flat's impact. The flat is on the last wagon's leading wheel (wheel 20 of 6
 # wagons), so groups 0-2 run whole and group 3 (core wagon 3, which holds wagon 5 within the
 # flats' two-wagon reach) fails at the impact; that group starts after the passage's t = 0 (a
-# flat group, 55 m of influence, on the fourth wagon), so its own time and the passage's differ.
+# flat group, 55 m of influence, on the fourth wagon of a train starting 20 m before the site), so
+# its own time and the passage's differ.
 FAILING_WAGONS = 6
-FAILING_SETS = ["train.wheels=[{index: 20, flats: [{length_m: 0.1}]}]", "solver.newton_max_iter=2"]
+FAILING_SETS = ["train.wheels=[{index: 20, flats: [{length_m: 0.1}]}]", "solver.newton_max_iter=2",
+                "vehicle.start_position_m=-20.0"]
 
 
 def _planned(site: Path, sets: list[str]):
