@@ -18,7 +18,6 @@ from __future__ import annotations
 import argparse
 from concurrent.futures import ProcessPoolExecutor
 
-
 from common import run, save_csv, save_fig, save_json
 
 import matplotlib.pyplot as plt

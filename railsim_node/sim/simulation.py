@@ -44,10 +44,11 @@ CONTACT_ZONE_MARGIN_M = 0.02
 # What the precomputed columns of K_eff^-1 and the local buffers may take (docs/performance.md).
 MEMORY_LIMIT_BYTES = 4 * 2**30
 # solver.initial_state = rolling: the state at t = 0 is the equilibrium rolling steadily with the
-# wheels, u(t) = U(x0 + V t), not at rest: a bowl at rest that must suddenly move at V sends a start transient to the site (a round
-# group started 6.1 m before it: the rail-foot acceleration 3 times its own peak; docs/validation.md,
-# "A round group's start"). v = V dU/dx and a = V^2 d2U/dx2, by central differences over this
-# shift of the wheels: short against the rail's decay length (0.84 m), long against Newton's 1e-13 m.
+# wheels, u(t) = U(x0 + V t), not at rest: a bowl at rest that must suddenly move at V sends a
+# start transient to the site (a round group started 6.1 m before it: the rail-foot acceleration 3
+# times its own peak; docs/validation.md, "A round group's start"). v = V dU/dx and a = V^2 d2U/dx2,
+# by central differences over this shift of the wheels: short against the rail's decay length
+# (0.84 m), long against Newton's 1e-13 m.
 ROLLING_SHIFT_M = 5e-3
 
 

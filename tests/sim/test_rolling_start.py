@@ -35,7 +35,8 @@ def _probe_values(initial_state: str, start_m: float, steps: int) -> np.ndarray:
 
 
 def _start_differences(initial_state: str) -> np.ndarray:
-    """Per probe, the largest difference between the later and the earlier start, % of its peak."""
+    """Per probe, the largest difference between the later and the earlier start, as a fraction
+    of the earlier start's peak."""
     later = _probe_values(initial_state, 0.3, COMPARED_STEPS)
     earlier = _probe_values(initial_state, 0.3 - 2.0, LATER_STEPS + COMPARED_STEPS)[LATER_STEPS:]
     return np.abs(later - earlier).max(axis=0) / np.abs(earlier).max(axis=0)
