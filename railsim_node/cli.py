@@ -63,5 +63,15 @@ def main(argv: list[str] | None = None) -> int:
         return 130
 
 
+def console_main() -> None:
+    """The `railsim` console script. A run whose .rrd writer failed (a full disk) ends at once:
+    rerun's handler at the interpreter's exit would wait on that writer forever (viz/rrd_file.py)."""
+    code = main()
+    rrd_file = sys.modules.get("railsim_node.viz.rrd_file")  # loaded only by commands that write an .rrd
+    if rrd_file is not None:
+        rrd_file.exit_now_if_stuck(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    console_main()

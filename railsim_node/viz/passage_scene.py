@@ -35,8 +35,8 @@ import rerun.blueprint as rrb
 
 from .passage_data import PassageData
 from .passage_report import KIND_PANELS, AxleRow, axle_rows
-from .scene import (COLORS, FLUSH_TIMEOUT_S, SLEEPER_HALF_M, SLEEPER_TOP_Z_M, TIMELINE, DiskRoom, new_recording,
-                    wheel_shape, write_error)
+from .rrd_file import DiskRoom, flush_to_file, is_stuck
+from .scene import COLORS, SLEEPER_HALF_M, SLEEPER_TOP_Z_M, TIMELINE, new_recording, wheel_shape
 
 INSTRUMENT_COLORS = {"shear_bridge": (40, 200, 120), "rail_accelerometer": (240, 200, 40),
                      "sleeper_accelerometer": (240, 120, 40), "load_cell": (200, 80, 220)}
@@ -239,21 +239,17 @@ class PassageScene:
             self.rec.set_time(TIMELINE, duration=det.peak_time_s)
             self.rec.log("log/detector", rr.TextLog(_label(r), level="WARN" if r.alarm_index else "INFO"))
 
-    def _flush(self) -> None:
-        try:
-            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-        except RuntimeError as exc:
-            raise write_error(self.save_path, exc) from None
-
     def _flush_batch(self) -> None:
         """What is logged so far onto the disk, and room there for the next batch."""
-        self._flush()
+        flush_to_file(self.rec, self.save_path)
         self._room.grown()
         self._room.check()
 
     def close(self) -> None:
+        if is_stuck(self.rec):  # its writer failed: a flush or disconnect would wait forever
+            return
         try:
-            self._flush()
+            flush_to_file(self.rec, self.save_path)
         finally:
             self.rec.disconnect()
 

@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import errno
 import math
-import os
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +43,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from .data import Frames, Series
+from .rrd_file import FLUSH_TIMEOUT_S, DiskRoom, flush_to_file, is_stuck
 from .viewer import Viewer, check_bindable, spawn_viewer
 
 APP_ID = "railsim"
@@ -265,52 +265,6 @@ def new_recording(recording_id: str) -> rr.RecordingStream:
     return rec
 
 
-FLUSH_TIMEOUT_S = 120.0  # a file writer that has not written a batch by then is stuck: an error, not a hang
-
-
-def write_error(path: Path | None, exc: Exception) -> OSError:
-    """rerun's file writer stopped: the one line to say, naming the file (and a full disk as such)."""
-    if path is not None:
-        try:
-            st = os.statvfs(Path(path).parent)
-            if st.f_bavail * st.f_frsize < (1 << 20):
-                return OSError(errno.ENOSPC, os.strerror(errno.ENOSPC), str(path))
-        except OSError:
-            pass
-    return OSError(errno.EIO, f"rerun could not write it ({exc})", str(path))
-
-
-class DiskRoom:
-    """Room on the disk for the next batch of an .rrd, checked before it is logged.
-
-    rerun-sdk 0.41 writes the file from its own thread; on a full disk that thread logs "No space
-    left on device" and stops, and the next flush waits forever (its forwarding thread blocks in
-    FileSink::flush_blocking). So the scene never lets it get there: a batch is logged only while
-    the file system has room for twice the largest batch so far (at least MIN_RESERVE_BYTES), else
-    the run stops with ENOSPC naming the file, which rerun then still closes whole."""
-
-    MIN_RESERVE_BYTES = 1 << 20
-
-    def __init__(self, path: Path):
-        self.path = Path(path)
-        self.size = 0
-        self.largest_batch = 0
-
-    def check(self) -> None:
-        st = os.statvfs(self.path.parent)
-        free = st.f_bavail * st.f_frsize
-        need = max(self.MIN_RESERVE_BYTES, 2 * self.largest_batch)
-        if free < need:
-            raise OSError(errno.ENOSPC, f"{os.strerror(errno.ENOSPC)} ({free} bytes free, a batch needs up to "
-                                        f"{need})", str(self.path))
-
-    def grown(self) -> None:
-        """After a batch is flushed: how much it took."""
-        size = self.path.stat().st_size if self.path.exists() else 0
-        self.largest_batch = max(self.largest_batch, size - self.size)
-        self.size = size
-
-
 @dataclass(frozen=True)
 class Outputs:
     """Where a scene goes: any combination rerun allows."""
@@ -489,7 +443,7 @@ class Scene:
         if self._vehicle_ref is None:
             self._vehicle_ref = fr.vehicle_displacement_m[0].copy()
         if self._room is not None:
-            self._room.check()
+            self._room.check("frames", f)
         index = [rr.TimeColumn(TIMELINE, duration=fr.time_s)]
         self._log_rail(fr, index)
         self._log_sleepers_and_soil(fr, index)
@@ -500,7 +454,7 @@ class Scene:
         bodies = self._log_vehicle_bodies(fr, index)
         self._log_suspension(fr, index, axle_z, bodies)
         self.frames_logged += f
-        self._flush_to_watched_disk()
+        self._flush_to_watched_disk("frames", f)
         return f
 
     def _log_rail(self, fr: Frames, index: list) -> None:
@@ -599,7 +553,7 @@ class Scene:
             return
         rec, g = self.rec, self.geometry
         if self._room is not None:
-            self._room.check()
+            self._room.check("samples", len(se))
         index = [rr.TimeColumn(TIMELINE, duration=se.time_s)]
 
         def send(path: str, values: np.ndarray) -> None:
@@ -614,29 +568,22 @@ class Scene:
             for layer in range(3):
                 send(f"plots/soil_acceleration/sleeper_{n}_layer_{layer + 1}", se.soil_acceleration_m_s2[:, j, layer])
         self.samples_logged += len(se)
-        self._flush_to_watched_disk()
+        self._flush_to_watched_disk("samples", len(se))
 
-    def _flush_to_watched_disk(self) -> None:
+    def _flush_to_watched_disk(self, kind: str, items: int) -> None:
         """After each batch (snapshots or plots) on a watched disk: nothing is left pending in
         rerun's writer, so when the room runs out the file's close writes only its footer, and a
         file rerun failed to write stops the run here."""
         if self._room is not None:
-            self._flush()
-            self._room.grown()
-
-    def _flush(self) -> None:
-        """Wait until rerun's file writer has the data. It writes from its own thread and, when a
-        write fails, only logs the error and stops; the wait is where we learn of it (rerun-sdk
-        0.41: RuntimeError "File-writer thread shut down prematurely"), as an OSError naming the file."""
-        try:
-            self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
-        except RuntimeError as exc:
-            raise write_error(self.outputs.save_path, exc) from None
+            flush_to_file(self.rec, self.outputs.save_path)
+            self._room.grown(kind, items)
 
     def close(self) -> None:
+        if is_stuck(self.rec):  # its writer failed: a flush or disconnect would wait forever
+            return
         try:
             if self.outputs.save_path is not None:
-                self._flush()
+                flush_to_file(self.rec, self.outputs.save_path)
             else:
                 self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         finally:

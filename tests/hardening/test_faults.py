@@ -197,6 +197,38 @@ def test_a_full_disk_stops_with_one_line_and_keeps_what_was_written(tmp_path, op
         unmount(full)
 
 
+def test_a_batch_larger_than_the_room_left_ends_the_run_at_once(tmp_path):
+    """A disk with just the reserve free: the first batch of snapshots (1.6 MB here) passes the
+    room check, since no batch has been measured yet, and then fills the disk inside rerun's
+    writer. That run used to hang for good; it must end with the one line, and what rerun wrote
+    before the disk filled must stay readable."""
+    from railsim_node.viz.rrd_file import DiskRoom
+    full = tmp_path / "full"
+    mount_tmpfs(full, "4m")
+    try:
+        filler = full / "filler"
+        with open(filler, "wb") as f:
+            f.write(bytes(max(0, _free_bytes(full) - DiskRoom.MIN_RESERVE_BYTES - (64 << 10))))
+        target = full / "run.rrd"
+        partial = target.with_name(target.name + ".partial")
+        proc = start("simulate", *LONG, "--rrd", target)
+        _out, err = proc.communicate(timeout=300)  # a hang fails here
+        assert proc.returncode == 2, err
+        ours = [ln for ln in err.splitlines() if ln.startswith("railsim simulate:")]
+        assert len(ours) == 1 and "No space left on device" in ours[0] and str(partial) in ours[0], err
+        assert "Traceback" not in err, err
+        rrd, _warning = readable_rrd(partial, tmp_path)
+        assert rrd_time_range(rrd) is not None
+    finally:
+        unmount(full)
+
+
+def _free_bytes(path: Path) -> int:
+    import os
+    st = os.statvfs(path)
+    return st.f_bavail * st.f_frsize
+
+
 def test_snapshot_reads_the_rrd_a_sigkill_left(tmp_path):
     """The .rrd of a killed run is read up to its last whole message (what snapshot shows)."""
     partial = tmp_path / "run.rrd.partial"

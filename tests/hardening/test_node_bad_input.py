@@ -225,9 +225,14 @@ def small_disk(tmp_path):
 FULL_DISK = {"duration_s": "0.0", "dt_s": "1e-5", "record_flush_interval_s": "0.01"}
 
 
-@pytest.mark.parametrize("outputs", ["mcap", "rrd", "both"])
+@pytest.mark.parametrize("outputs", ["mcap", "rrd", "both", "rrd past the reserve"])
 def test_full_disk_stops_with_the_file_named_and_keeps_what_was_written(ros_env, tmp_path, small_disk, outputs):
+    """The case "rrd past the reserve": the disk has just the view's reserve free, so the first batch of
+    1000 snapshots (about 4 MB) fills it inside rerun's writer; the node must still end at once."""
     params = dict(FULL_DISK)
+    if outputs == "rrd past the reserve":
+        _fill_to_the_reserve(small_disk)
+        outputs = "rrd"
     if outputs in ("mcap", "both"):
         params["record_path"] = str(small_disk / "run.mcap")
     if outputs in ("rrd", "both"):
@@ -243,6 +248,12 @@ def test_full_disk_stops_with_the_file_named_and_keeps_what_was_written(ros_env,
         _assert_mcap_recoverable(small_disk / "run.mcap", tmp_path / "recovered.mcap")
     if outputs != "mcap":
         _assert_rrd_has_data(small_disk / "run.rrd")
+
+
+def _fill_to_the_reserve(disk: Path) -> None:
+    from railsim_node.viz.rrd_file import DiskRoom, free_bytes
+    with open(disk / "filler", "wb") as f:
+        f.write(bytes(max(0, free_bytes(disk / "filler") - DiskRoom.MIN_RESERVE_BYTES - (64 << 10))))
 
 
 def _assert_mcap_recoverable(path: Path, out: Path) -> None:
