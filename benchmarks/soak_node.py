@@ -73,13 +73,16 @@ def _args(argv):
                                                           "removed at the end)")
     p.add_argument("--no-record", action="store_true", help="record_path:='' (to tell the sinks' share apart)")
     p.add_argument("--no-view", action="store_true", help="rerun:=off")
+    p.add_argument("--split-s", type=float, default=0.0,
+                   help="record_split_duration_s (sim seconds; 0: one file each): a split recording's .rrd "
+                        "splits with it, which frees what each writer keeps per chunk at every split")
     p.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
                    help="another node parameter (e.g. -p output_rate_hz:=2000.0)")
     p.add_argument("--heaps", action="store_true", help="also sample the node's glibc heap (a probe thread in it)")
     p.add_argument("--tracemalloc", action="store_true", help="with --heaps: also the Python heap (slows the node)")
     a = p.parse_args(argv)
-    if not (a.minutes > 0 and 0 <= a.settle_minutes < a.minutes and a.sample_s > 0):
-        p.error("--minutes > 0, 0 <= --settle-minutes < --minutes and --sample-s > 0")
+    if not (a.minutes > 0 and 0 <= a.settle_minutes < a.minutes and a.sample_s > 0 and a.split_s >= 0):
+        p.error("--minutes > 0, 0 <= --settle-minutes < --minutes, --sample-s > 0 and --split-s >= 0")
     return a
 
 
@@ -212,6 +215,16 @@ def _report(samples: list[Sample], settle_s: float) -> None:
     print(f"achieved real-time factor over the window: {(sim[-1] - sim[0]) / (t[-1] - t[0]):.3f}")
 
 
+def _files(path: Path) -> list[Path]:
+    """`path`, or a split run's <stem>_<i> files in order."""
+    split = sorted(path.parent.glob(f"{path.stem}_[0-9]*{path.suffix}"), key=lambda p: int(p.stem.rpartition("_")[2]))
+    return split or [path]
+
+
+def _check_all(paths: list[Path], check) -> bool:
+    return all([check(p) for p in paths])  # a list: every file is checked and printed
+
+
 def _check_mcap(path: Path) -> bool:
     from mcap.reader import make_reader
     with open(path, "rb") as f:
@@ -246,7 +259,8 @@ def main(argv=None) -> int:
     domain, env = _env()
     params = ["real_time_factor:=1.0", "dt_s:=1e-5", "duration_s:=0.0",
               "record_path:=''" if a.no_record else f"record_path:={mcap}",
-              *(["rerun:=off"] if a.no_view else ["rerun:=save", f"rerun_path:={rrd}"]), *a.params]
+              *(["rerun:=off"] if a.no_view else ["rerun:=save", f"rerun_path:={rrd}"]),
+              *([f"record_split_duration_s:={a.split_s}"] if a.split_s > 0 else []), *a.params]
     ros_args = ["--ros-args", *(x for prm in params for x in ("-p", prm))]
     probe = out / "heaps.txt" if a.heaps else None
     cmd = ([sys.executable, __file__, "--node-probe", str(probe), str(a.sample_s), str(int(a.tracemalloc)), *ros_args]
@@ -277,7 +291,8 @@ def main(argv=None) -> int:
         log.close()
     print(f"node exit code {code}")
     _report(samples, a.settle_minutes * 60)
-    good = code == 0 and (a.no_record or _check_mcap(mcap)) & (a.no_view or _check_rrd(rrd))
+    good = code == 0 and (a.no_record or _check_all(_files(mcap), _check_mcap)) & \
+        (a.no_view or _check_all(_files(rrd), _check_rrd))
     if a.out is None:
         shutil.rmtree(out, ignore_errors=True)
     else:

@@ -72,6 +72,8 @@ class NodeOutputs:
         self._base_mcap: Path | None = None  # the first run's recording, record_path filled in
         self._base_rrd: Path | None = None  # the first run's .rrd when rerun picked its name
         self._connect_checked: bool | None = None  # rerun=connect: did a viewer listen at start
+        self._view_base: Path | None = None  # a split view's name before its _<i>; None: it does not split
+        self._view_files = 0  # the recording's files the view has followed so far
         self._warn = warn
         self.rebuilt(builder)
 
@@ -98,9 +100,13 @@ class NodeOutputs:
         while run and any(_taken(p) for p in (mcap, rrd) if p is not None):
             run += 1  # a reset's files: the next _resetN that replaces nothing
             mcap, rrd = self._run_paths(sim, run, "save" in modes)
+        view_splits = self._view_splits(modes, mcap, rrd)
         for param, path in (("record_path", mcap), ("rerun_path", rrd)):
             if path is not None:
-                check_new_file(param, path, splits=param == "record_path" and self._splitting)
+                check_new_file(param, path, splits=self._splitting if param == "record_path" else view_splits)
+        self._view_base = rrd if view_splits and self.settings.rerun_path else None
+        if view_splits and self._view_base is not None:
+            rrd = _split_name(rrd, 0)
         if mcap is not None and rrd is not None and rrd.resolve() == mcap.resolve():
             raise ParameterError(f"parameter rerun_path: {rrd} is also the recording (record_path); give another file")
         self._run_count = run + 1
@@ -109,6 +115,7 @@ class NodeOutputs:
                 self.recorder = self._open_recorder(sim, mcap, topics, attachments)
             if modes:
                 self.rerun = self._open_rerun(sim, modes, rrd)
+            self._view_files = len(self.recorder.paths) if view_splits else 0
         except BaseException:
             made = [*(self.recorder.paths if self.recorder else ()), *(p for p in (mcap, rrd) if p)]
             try:
@@ -133,6 +140,24 @@ class NodeOutputs:
     def _splitting(self) -> bool:
         s = self.settings
         return float(s.record_split_size_mb) > 0 or float(s.record_split_duration_s) > 0
+
+    def _view_splits(self, modes: set[str], mcap: Path | None, rrd: Path | None) -> bool:
+        """A split recording's view splits with it, file for file, when it only goes to an .rrd:
+        each .rrd is closed with its footer and its memory freed, so a long run's memory stays
+        flat (rerun keeps every chunk's footer entry until the file closes). Live views do not."""
+        return self._splitting and mcap is not None and rrd is not None and modes == {"save"}
+
+    def _follow_split(self) -> None:
+        """The recording went on in a new file since the last block: so does the view, in the
+        .rrd paired with it (or rerun_path's next <stem>_<i>)."""
+        paths = self.recorder.paths
+        if not self._view_files or len(paths) <= self._view_files:
+            return
+        self._view_files = len(paths)
+        i = len(paths) - 1
+        nxt = _split_name(self._view_base, i) if self._view_base is not None else Path(paths[i]).with_suffix(".rrd")
+        check_new_file("rerun_path", nxt)
+        self.rerun.split(nxt)
 
     def _run_paths(self, sim, run: int, save: bool) -> tuple[Path | None, Path | None]:
         """The recording (the Recorder adds _<i> when splitting) and the .rrd of run `run` (0, then
@@ -231,6 +256,8 @@ class NodeOutputs:
         self.publish_wire(wire_messages(self.builder, block))
         if self.rerun is not None:
             with self._writing(self.rerun):
+                if self.recorder is not None:
+                    self._follow_split()
                 self.rerun.write(block)
 
     def publish_wire(self, entries) -> None:
@@ -334,6 +361,11 @@ def _sink_file(sink, exc: OSError) -> str:
 def _numbered(path: Path, run: int) -> Path:
     """run 0: path; run N: <stem>_resetN<suffix>."""
     return path if run == 0 else path.with_name(f"{path.stem}_reset{run}{path.suffix}")
+
+
+def _split_name(path: Path, i: int) -> Path:
+    """The i-th file of a split output: <stem>_<i><suffix>, as the Recorder names its files."""
+    return path.with_name(f"{path.stem}_{i}{path.suffix}")
 
 
 def _taken(path: Path) -> bool:

@@ -91,8 +91,10 @@ NODE_SETTINGS = [
                 "'' = no recording (start-up only)"),
     NodeSetting("record_topics", "", "comma-separated topics to record; '' = all (start-up only)"),
     NodeSetting("record_compression", "zstd", "zstd | lz4 | none (start-up only)"),
-    NodeSetting("record_split_size_mb", 0.0, "start a new file after this many MB; 0 = never", (0.0, 1e6)),
-    NodeSetting("record_split_duration_s", 0.0, "start a new file after this much sim time, s; 0 = never", (0.0, 1e7)),
+    NodeSetting("record_split_size_mb", 0.0, "start a new file after this many MB (with rerun=save alone the .rrd "
+                                             "splits with it); 0 = never", (0.0, 1e6)),
+    NodeSetting("record_split_duration_s", 0.0, "start a new file after this much sim time, s (with rerun=save alone "
+                                                "the .rrd splits with it); 0 = never", (0.0, 1e7)),
     NodeSetting("record_flush_interval_s", 1.0,
                 "sim time between flushed chunks, s (bounds the loss after a crash)", (0.001, 1e4)),
     NodeSetting("rerun", "save", "rerun 3D view: off | save | spawn | connect | serve, combined with ',' "

@@ -164,6 +164,12 @@ class RerunSink:
             self._last_t = block.time_s[-1:].copy()
             self._last_u = block.vehicle_displacement_m[-1:].copy()
 
+    def split(self, path: str | Path) -> None:
+        """Go on in a new .rrd (a saved view only): what is pending goes into the current file,
+        which is closed whole; the new one starts with the fixed geometry, so it stands alone."""
+        self._flush()
+        self.scene = self.scene.continued_in(Path(path))
+
     @property
     def frames_logged(self) -> int:
         return self.scene.frames_logged

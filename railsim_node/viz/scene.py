@@ -578,6 +578,20 @@ class Scene:
             flush_to_file(self.rec, self.outputs.save_path)
             self._room.grown(kind, items)
 
+    def continued_in(self, save_path: Path) -> "Scene":
+        """This scene closed, and a new one saved to `save_path` that goes on where it stopped
+        (the same recording id, so a viewer opening the files together shows one run; the
+        decimation's phase and the vehicle's reference carried over)."""
+        if self.outputs.spawn or self.outputs.connect_url or self.outputs.serve_bind:
+            raise ValueError("only a scene saved to a file alone can go on in another file")
+        self.close()
+        nxt = Scene(self.geometry, Outputs(save_path=Path(save_path)), self.settings,
+                    recording_id=self.rec.get_recording_id())
+        nxt.frames_logged, nxt.samples_logged = self.frames_logged, self.samples_logged
+        nxt._field_counter, nxt._last_impact_s = self._field_counter, self._last_impact_s
+        nxt._vehicle_ref = self._vehicle_ref
+        return nxt
+
     def close(self) -> None:
         if is_stuck(self.rec):  # its writer failed: a flush or disconnect would wait forever
             return

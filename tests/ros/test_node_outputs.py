@@ -6,14 +6,20 @@ holds what the sink's default small batches hold: the same entities, every snaps
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 from collections import Counter
+from pathlib import Path
 
 from railsim_node.ros.instrument_messages import build_simulation
 from railsim_node.ros.node_outputs import SAVE_BATCH_FRAMES, NodeOutputs, SinkSettings
 from railsim_node.ros.topics import load_topic_map
 from railsim_node.sim import load_scenario
 from railsim_node.viz.rerun_sink import RerunSink
-from railsim_node.viz.rrd import _chunks, open_rrd
+from railsim_node.recording.reader import Recording
+from railsim_node.viz.rrd import _chunks, open_rrd, rrd_time_range
+
+RERUN = Path(sys.executable).with_name("rerun")
 
 CHUNK_STEPS = 200  # 2 ms of sim time per node chunk: a node far behind real time
 SNAPSHOTS_PER_CHUNK = 4  # 2 ms at the default 2 kHz
@@ -59,3 +65,53 @@ def test_saved_view_is_logged_in_few_large_chunks(tmp_path):
     assert snapshots > SAVE_BATCH_FRAMES and len(rail) <= math.ceil(snapshots / SAVE_BATCH_FRAMES), len(rail)
     rows = _rows(tmp_path / "v.rrd")
     assert rows == _rows(tmp_path / "small.rrd") and len(rows) > 10  # same entities, same rows
+
+
+def _split_settings(mcap, rrd="") -> SinkSettings:
+    return SinkSettings(record_path=str(mcap), record_topics="", record_compression="zstd", record_split_size_mb=0.0,
+                        record_split_duration_s=0.01, record_flush_interval_s=1.0, rerun="save",
+                        rerun_path=str(rrd), rerun_url="", rerun_bind="127.0.0.1:9876", rerun_scale=50.0,
+                        rerun_calm_every=1)
+
+
+def _run_split(tmp_path, settings: SinkSettings, seconds: float = 0.035) -> tuple[list, int]:
+    sim, builder = build_simulation(load_scenario(None, ["solver.dt_s=1e-05"]), load_topic_map(None), "")
+    out = NodeOutputs(settings, builder, lambda cls, topic, qos: _Unheard())
+    out.open_sinks(sim)
+    snapshots = 0
+    for _ in range(round(seconds / (CHUNK_STEPS * 1e-5))):
+        block = sim.step(CHUNK_STEPS)
+        snapshots += len(block.fields)
+        out.publish_block(block)
+    mcaps = list(out.recorder.paths)
+    out.close_sinks()
+    return mcaps, snapshots
+
+
+def test_a_split_recordings_view_splits_with_it_file_for_file(tmp_path):
+    """record_split_duration_s with rerun=save: every MCAP gets its .rrd (same name), each closed
+    whole, covering the same span of sim time to within one node chunk, with every snapshot drawn
+    once across them and one recording id (a viewer opening them together shows one run)."""
+    mcaps, snapshots = _run_split(tmp_path, _split_settings(tmp_path / "run.mcap"))
+    assert len(mcaps) == 4, mcaps  # 0.035 s in 0.01 s files
+    rrds = [Path(p).with_suffix(".rrd") for p in mcaps]
+    assert sorted(tmp_path.glob("*.rrd")) == sorted(rrds)
+    drawn, ids = 0, set()
+    for mcap, rrd in zip(mcaps, rrds):
+        reader = open_rrd(rrd)
+        chunks = list(_chunks(reader))
+        assert any(c.is_static for c in chunks)  # each file has the fixed geometry
+        drawn += sum(c.num_rows for c in chunks if c.entity_path.lstrip("/") == "world/rail" and not c.is_static)
+        ids |= {store.recording_id for store in reader.recordings()}
+        t0, t1 = rrd_time_range(rrd)
+        stamps = [m.log_time / 1e9 for m in Recording(mcap).messages(topics=["/railsim/wheel_0/contact_force"])]
+        assert abs(t0 - stamps[0]) <= CHUNK_STEPS * 1e-5 + 1e-9 and abs(t1 - stamps[-1]) <= CHUNK_STEPS * 1e-5 + 1e-9
+        verify = subprocess.run([str(RERUN), "rrd", "verify", str(rrd)], capture_output=True, text=True, timeout=120)
+        assert verify.returncode == 0, verify.stderr  # closed with its footer
+    assert drawn == snapshots
+    assert len(ids) == 1
+
+
+def test_a_split_view_with_its_own_name_numbers_its_files(tmp_path):
+    mcaps, _ = _run_split(tmp_path, _split_settings(tmp_path / "run.mcap", tmp_path / "view.rrd"), seconds=0.025)
+    assert sorted(p.name for p in tmp_path.glob("*.rrd")) == [f"view_{i}.rrd" for i in range(len(mcaps))]
