@@ -156,7 +156,10 @@ class NodeOutputs:
         self._view_files = len(paths)
         i = len(paths) - 1
         nxt = _split_name(self._view_base, i) if self._view_base is not None else Path(paths[i]).with_suffix(".rrd")
-        check_new_file("rerun_path", nxt)
+        if nxt.exists() or nxt.is_symlink():  # made since the start, which checked every <stem>_<i>
+            self._warn(f"rerun_path: {nxt} appeared during the run; the node never replaces a file: the view "
+                       f"goes on in {self.rerun.path}")
+            return
         self.rerun.split(nxt)
 
     def _run_paths(self, sim, run: int, save: bool) -> tuple[Path | None, Path | None]:

@@ -74,10 +74,15 @@ def _split_settings(mcap, rrd="") -> SinkSettings:
                         rerun_calm_every=1)
 
 
-def _run_split(tmp_path, settings: SinkSettings, seconds: float = 0.035) -> tuple[list, int]:
+def _run_split(tmp_path, settings: SinkSettings, seconds: float = 0.035, appears: Path | None = None,
+               warnings: list | None = None) -> tuple[list, int]:
+    """Run the node's outputs for `seconds`; `appears` is made by someone else after the start."""
     sim, builder = build_simulation(load_scenario(None, ["solver.dt_s=1e-05"]), load_topic_map(None), "")
-    out = NodeOutputs(settings, builder, lambda cls, topic, qos: _Unheard())
+    out = NodeOutputs(settings, builder, lambda cls, topic, qos: _Unheard(),
+                      warn=(warnings if warnings is not None else []).append)
     out.open_sinks(sim)
+    if appears is not None:
+        appears.write_bytes(b"someone else's")
     snapshots = 0
     for _ in range(round(seconds / (CHUNK_STEPS * 1e-5))):
         block = sim.step(CHUNK_STEPS)
@@ -115,3 +120,15 @@ def test_a_split_recordings_view_splits_with_it_file_for_file(tmp_path):
 def test_a_split_view_with_its_own_name_numbers_its_files(tmp_path):
     mcaps, _ = _run_split(tmp_path, _split_settings(tmp_path / "run.mcap", tmp_path / "view.rrd"), seconds=0.025)
     assert sorted(p.name for p in tmp_path.glob("*.rrd")) == [f"view_{i}.rrd" for i in range(len(mcaps))]
+
+
+def test_a_split_view_never_replaces_a_file_made_during_the_run(tmp_path):
+    warnings = []
+    taken = tmp_path / "run_1.rrd"
+    mcaps, snapshots = _run_split(tmp_path, _split_settings(tmp_path / "run.mcap"), seconds=0.025, appears=taken,
+                                  warnings=warnings)
+    assert len(mcaps) == 3 and taken.read_bytes() == b"someone else's"
+    assert len(warnings) == 1 and str(taken) in warnings[0] and "run_0.rrd" in warnings[0], warnings
+    drawn = sum(c.num_rows for rrd in (tmp_path / "run_0.rrd", tmp_path / "run_2.rrd") for c in _chunks(open_rrd(rrd))
+                if c.entity_path.lstrip("/") == "world/rail" and not c.is_static)
+    assert drawn == snapshots  # the second part's snapshots went on in the first file
