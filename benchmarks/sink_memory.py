@@ -1,6 +1,6 @@
 """Memory growth of one output sink per simulated second, in-process (no ROS, no node).
 
-    .venv/bin/python benchmarks/sink_memory.py view [--min-batch-frames 20] [--no-footer] [--sim-s 10]
+    .venv/bin/python benchmarks/sink_memory.py view [--min-batch-frames 20] [--no-footer] [--split-s 0] [--sim-s 10]
     .venv/bin/python benchmarks/sink_memory.py recording [--chunk-bytes 1048576] [--sim-s 10]
 
 The core steps in --chunk-steps chunks (1500 at dt 1e-5: what the node runs per 0.1 s tick at a
@@ -13,6 +13,8 @@ included; --tracemalloc, it slows the run, and prints the source lines that grew
 heap (mallinfo2: Python's large objects, rclpy, the C++ of Fast DDS) and the rest of the anonymous
 memory (mimalloc: rerun's Rust side and pyarrow; Python's small-object arenas). --no-footer: the
 .rrd without rerun's footer (`FileSink(write_footer=False)`), to tell the footer's share apart.
+--split-s: a new .rrd every so many simulated seconds (`RerunSink.split`, what the node does when
+its recording splits), to see what a split frees.
 """
 
 from __future__ import annotations
@@ -81,7 +83,14 @@ def _view(sim, path: Path, a):
         file_sink = rr.FileSink
         scene.rr.FileSink = lambda p: file_sink(p, write_footer=False)
     sink = RerunSink.for_mode("save", sim, path=path, min_batch_frames=a.min_batch_frames)
-    return sink.write, sink.close, lambda: _rrd_messages(path)
+    files = [path]
+
+    def write(block):
+        if a.split_s > 0 and sim.time_s >= len(files) * a.split_s:  # as the node's split recording's view
+            files.append(path.with_name(f"{path.stem}_{len(files)}{path.suffix}"))
+            sink.split(files[-1])
+        sink.write(block)
+    return write, sink.close, lambda: sum(_rrd_messages(f) for f in files)
 
 
 def _recording(sim, path: Path, a):
@@ -112,11 +121,14 @@ def main(argv=None) -> int:
     p.add_argument("--chunk-steps", type=int, default=1500)
     p.add_argument("--min-batch-frames", type=int, default=20)
     p.add_argument("--no-footer", action="store_true")
+    p.add_argument("--split-s", type=float, default=0.0, help="view: go on in a new .rrd every this many sim seconds")
     p.add_argument("--chunk-bytes", type=int, default=1 << 20, help="recording: the MCAP chunk size")
     p.add_argument("--tracemalloc", action="store_true", help="also trace the Python heap")
     a = p.parse_args(argv)
-    if not (a.sim_s > SETTLE_S + 2 and a.chunk_steps > 0 and a.min_batch_frames > 0 and a.chunk_bytes > 0):
-        p.error(f"--sim-s > {SETTLE_S + 2:g}, --chunk-steps > 0, --min-batch-frames > 0 and --chunk-bytes > 0")
+    if not (a.sim_s > SETTLE_S + 2 and a.chunk_steps > 0 and a.min_batch_frames > 0 and a.chunk_bytes > 0
+            and 0 <= a.split_s < 1e9):
+        p.error(f"--sim-s > {SETTLE_S + 2:g}, --chunk-steps > 0, --min-batch-frames > 0, --chunk-bytes > 0 and "
+                f"--split-s >= 0")
     if a.tracemalloc:
         tracemalloc.start()
     sim = Simulation(load_scenario(None, ["solver.dt_s=1e-05", "solver.duration_s=0.0"]))

@@ -143,8 +143,8 @@ class NodeOutputs:
 
     def _view_splits(self, modes: set[str], mcap: Path | None, rrd: Path | None) -> bool:
         """A split recording's view splits with it, file for file, when it only goes to an .rrd:
-        each .rrd is closed with its footer and its memory freed, so a long run's memory stays
-        flat (rerun keeps every chunk's footer entry until the file closes). Live views do not."""
+        each .rrd is closed with its footer, which frees what rerun keeps per chunk until the file
+        closes (docs/performance.md, "Memory over a long run"). Live views do not split."""
         return self._splitting and mcap is not None and rrd is not None and modes == {"save"}
 
     def _follow_split(self) -> None:

@@ -4,8 +4,8 @@ rerun-sdk 0.41 writes a FileSink from its own thread. When a write fails (a full
 thread logs "No space left on device" and stops; from then on a flush either fails ("File-writer
 thread shut down prematurely") or waits until its timeout, and whatever drops the recording
 stream (its disconnect, its garbage collection, rerun's own handler at the interpreter's exit)
-waits forever. Measured here: a 3 MB batch onto a disk with 1.1 MB free hung `railsim simulate`
-for good. Two defences:
+waits forever. Measured here: a first batch of 1.6 MB onto a disk with 1.1 MB free hung
+`railsim simulate` for good. Two defences:
 
 - `DiskRoom`: a batch is logged only while the disk has room for twice what it will take
   (learnt per item from the batches before it) and for the file's footer; otherwise the run
