@@ -86,8 +86,8 @@ class DiskRoom:
     """Room on the disk for the next batch of an .rrd, checked before it is logged: twice the
     batch's items times the most bytes an item of its kind took so far (a kind not seen yet:
     twice the largest batch), at least MIN_RESERVE_BYTES, plus FOOTER_FRACTION of the file for
-    the footer rerun writes at the close (its chunk manifest, measured at 2 to 7 % of a file of
-    small chunks)."""
+    the footer rerun writes at the close (its chunk manifest, measured at 6.7 % of a file of 100
+    small chunks and 1.7 % of one of 1000; a few chunks' footer is a few kB, within the minimum)."""
 
     MIN_RESERVE_BYTES = 1 << 20
     FOOTER_FRACTION = 0.1
