@@ -202,13 +202,13 @@ def test_a_batch_larger_than_the_room_left_ends_the_run_at_once(tmp_path):
     room check, since no batch has been measured yet, and then fills the disk inside rerun's
     writer. That run used to hang for good; it must end with the one line, and what rerun wrote
     before the disk filled must stay readable."""
-    from railsim_node.viz.rrd_file import DiskRoom
+    from railsim_node.viz.rrd_file import DiskRoom, free_bytes
     full = tmp_path / "full"
     mount_tmpfs(full, "4m")
     try:
         filler = full / "filler"
         with open(filler, "wb") as f:
-            f.write(bytes(max(0, _free_bytes(full) - DiskRoom.MIN_RESERVE_BYTES - (64 << 10))))
+            f.write(bytes(max(0, free_bytes(filler) - DiskRoom.MIN_RESERVE_BYTES - (64 << 10))))
         target = full / "run.rrd"
         partial = target.with_name(target.name + ".partial")
         proc = start("simulate", *LONG, "--rrd", target)
@@ -221,12 +221,6 @@ def test_a_batch_larger_than_the_room_left_ends_the_run_at_once(tmp_path):
         assert rrd_time_range(rrd) is not None
     finally:
         unmount(full)
-
-
-def _free_bytes(path: Path) -> int:
-    import os
-    st = os.statvfs(path)
-    return st.f_bavail * st.f_frsize
 
 
 def test_snapshot_reads_the_rrd_a_sigkill_left(tmp_path):
