@@ -104,22 +104,25 @@ def _reusing(runs: list):
 
 
 @pytest.mark.slow
-def test_round_groups_over_the_static_decay_give_the_passage_of_impact_length_groups():
+def test_round_groups_over_the_static_decay_give_the_passage_of_impact_length_groups(monkeypatch):
     """Flats on wagon 0 only (wheels 1 and 3): wagons 0 and 1 (wagon 0 its context) run over the
-    impacts' reach, wagon 2 (round, round context) over the static decay's, a run a quarter as
-    long that starts later relative to its wheels. The merged passage is the one whose every
+    impacts' reach, wagon 2 (round, round context) over the static decay's, a shorter run that
+    starts later relative to its wheels. The merged passage is the one whose every
     group runs over the impacts' reach (the design before) to within half the 1 % criteria (the
     budget the impacts' influence length leaves to the rest; the round group's shorter run is its
     one source of difference: it starts rolling, and its end cuts the sleepers' ringing). Not
     against the coupled train: this case misses the criteria with either design, by the same
-    amount (docs/validation.md, "Round groups beyond the flats' context")."""
+    amount (docs/validation.md, "Round groups beyond the flats' context"). The impacts' reach is
+    cut from 55 to 20 m: the flat groups' runs are 43 % as long on 44 % of the sleepers, and what
+    is compared is the round group's own length, which that reach does not enter."""
+    monkeypatch.setattr("railsim_node.passage.plan.IMPACT_INFLUENCE_M", 20.0)
     from railsim_node.passage.plan import IMPACT_INFLUENCE_M
     sc, _ = train(3, 3.5, {1: CRIB_M[0], 3: CRIB_M[1]})  # passage_check.py --flats first-wagon
     # Without the flats' reach (which would put wagon 0 into wagon 2's group, making all three
     # groups flat ones), so that the round group's own length is what is compared.
     plan = plan_passage(sc, probes_for(CONFIG, sc), CONFIG.probe_every, flat_reach_wagons=1)
     assert [g.influence_m for g in plan.groups] == [IMPACT_INFLUENCE_M] * 2 + [pytest.approx(6.1, abs=0.05)]
-    assert plan.groups[2].n_steps < plan.groups[1].n_steps / 3
+    assert plan.groups[2].n_steps < plan.groups[1].n_steps / 2
     long = plan_passage(sc, probes_for(CONFIG, sc), CONFIG.probe_every, influence_m=IMPACT_INFLUENCE_M,
                         flat_reach_wagons=1)
     assert Passage(long, CONFIG).tasks()[:2] == Passage(plan, CONFIG).tasks()[:2]  # the flat groups: the same
