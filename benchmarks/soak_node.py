@@ -78,11 +78,16 @@ def _args(argv):
                         "splits with it, which frees what each writer keeps per chunk at every split")
     p.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
                    help="another node parameter (e.g. -p output_rate_hz:=2000.0)")
+    p.add_argument("--check-files", type=int, default=0, metavar="N",
+                   help="check N of a split run's files of each kind, spread evenly, the first and last "
+                        "among them (0: all; `rerun rrd verify` takes minutes per 86 MB file)")
     p.add_argument("--heaps", action="store_true", help="also sample the node's glibc heap (a probe thread in it)")
     p.add_argument("--tracemalloc", action="store_true", help="with --heaps: also the Python heap (slows the node)")
     a = p.parse_args(argv)
-    if not (a.minutes > 0 and 0 <= a.settle_minutes < a.minutes and a.sample_s > 0 and a.split_s >= 0):
-        p.error("--minutes > 0, 0 <= --settle-minutes < --minutes, --sample-s > 0 and --split-s >= 0")
+    if not (a.minutes > 0 and 0 <= a.settle_minutes < a.minutes and a.sample_s > 0 and a.split_s >= 0
+            and a.check_files >= 0):
+        p.error("--minutes > 0, 0 <= --settle-minutes < --minutes, --sample-s > 0, --split-s >= 0 and "
+                "--check-files >= 0")
     return a
 
 
@@ -178,7 +183,7 @@ def _probe_mb(probe: Path | None) -> tuple[float, float]:
         return float("nan"), float("nan")
 
 
-def _report(samples: list[Sample], settle_s: float) -> None:
+def _report(samples: list[Sample], settle_s: float, split_s: float) -> None:
     window = [s for s in samples if s.wall_s >= settle_s]
     if len(window) < 3:
         print(f"too few samples after {settle_s:g} s ({len(window)}): run longer or settle earlier")
@@ -212,7 +217,24 @@ def _report(samples: list[Sample], settle_s: float) -> None:
     print(f"CPU per simulated second: {minute('first'):.2f} s first minute, {minute('last'):.2f} s last minute, "
           f"{(cpu[-1] - cpu[0]) / (sim[-1] - sim[0]):.2f} s over the window, "
           f"slope {_slope_per_min(t_mid, ratio):+.4f} s/s per min")
+    if split_s > 0:
+        _report_files(sim, rss, split_s)
     print(f"achieved real-time factor over the window: {(sim[-1] - sim[0]) / (t[-1] - t[0]):.3f}")
+
+
+def _report_files(sim: np.ndarray, rss: np.ndarray, split_s: float) -> None:
+    """Split files make RSS a sawtooth, one tooth per file; the mean over each file's samples
+    (whole files in the window only) shows the trend without the tooth."""
+    part = np.floor(sim / split_s).astype(int)
+    whole = np.unique(part)[1:-1]  # the window cuts the first and last file
+    if len(whole) < 3:
+        print(f"too few whole files in the window ({len(whole)}) for a trend of their mean RSS")
+        return
+    centre = (whole + 0.5) * split_s
+    means = np.array([rss[part == k].mean() for k in whole])
+    print(f"mean RSS per file, {len(whole)} whole files (parts {whole[0]}-{whole[-1]}): {means.min():.1f} to "
+          f"{means.max():.1f} MB, first {means[0]:.1f}, last {means[-1]:.1f}, "
+          f"slope {_slope(centre, means):+.4f} MB per simulated second")
 
 
 def _files(path: Path) -> list[Path]:
@@ -221,8 +243,18 @@ def _files(path: Path) -> list[Path]:
     return split or [path]
 
 
-def _check_all(paths: list[Path], check) -> bool:
-    return all([check(p) for p in paths])  # a list: every file is checked and printed
+def _spread(paths: list[Path], n: int) -> list[Path]:
+    """n of `paths` evenly spread, the first and the last among them (all of them for n = 0)."""
+    if n == 0 or n >= len(paths):
+        return paths
+    return [paths[i] for i in sorted({round(k * (len(paths) - 1) / max(n - 1, 1)) for k in range(n)})]
+
+
+def _check_all(paths: list[Path], check, n: int) -> bool:
+    chosen = _spread(paths, n)
+    if len(chosen) < len(paths):
+        print(f"checking {len(chosen)} of {len(paths)} files: {', '.join(p.name for p in chosen)}")
+    return all([check(p) for p in chosen])  # a list: every chosen file is checked and printed
 
 
 def _check_mcap(path: Path) -> bool:
@@ -290,9 +322,9 @@ def main(argv=None) -> int:
         clock.close()
         log.close()
     print(f"node exit code {code}")
-    _report(samples, a.settle_minutes * 60)
-    good = code == 0 and (a.no_record or _check_all(_files(mcap), _check_mcap)) & \
-        (a.no_view or _check_all(_files(rrd), _check_rrd))
+    _report(samples, a.settle_minutes * 60, a.split_s)
+    good = code == 0 and (a.no_record or _check_all(_files(mcap), _check_mcap, a.check_files)) & \
+        (a.no_view or _check_all(_files(rrd), _check_rrd, a.check_files))
     if a.out is None:
         shutil.rmtree(out, ignore_errors=True)
     else:

@@ -134,13 +134,24 @@ def test_regex_options_through_dds(ros, ros_env, tmp_path, replays, args, expect
     got = ros.subscribe_raw(topics)
     proc, ctl = _start(ros, ros_env[1], path, "--rate", "5", *args)
     replays.append(proc)
-    assert ros.wait_for_publishers(expected - {"/clock"})
-    published = {t for t, _ in ros.node.get_publisher_names_and_types_by_node("railsim_replay", "/")}
-    assert published & set(topics) == expected - {"/clock"}
+    assert ros.spin_until(lambda: _replay_publishes(ros, set(topics)) == expected - {"/clock"}, 20), \
+        _replay_publishes(ros, set(topics))
     assert ctl.trigger("resume").success
     _finish(ros, proc)
     for topic in topics:
         assert [b for b, _ in got[topic]] == (_file_bytes(path, topic) if topic in expected else []), topic
+
+
+def _replay_publishes(ros, topics: set) -> set | None:
+    """Which of `topics` the probe's graph lists as published by node railsim_replay; None while
+    it does not know the node: it learns a node's name from the ros_discovery_info topic, on its
+    own schedule, so a publisher can be in the graph before its node is (rclpy then raises
+    NodeNameNonExistentError)."""
+    from rclpy.node import NodeNameNonExistentError
+    try:
+        return topics & {t for t, _ in ros.node.get_publisher_names_and_types_by_node("railsim_replay", "/")}
+    except NodeNameNonExistentError:
+        return None
 
 
 # -- --playback-until-sec / --playback-until-nsec (with --playback-duration) ------------------
