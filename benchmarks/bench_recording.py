@@ -103,7 +103,7 @@ def main() -> int:
     ap.add_argument("--json", type=Path, help="write the figures here")
     a = ap.parse_args()
     overrides = [f"solver.duration_s={a.duration}"] + a.overrides
-    domain = 80 + os.getpid() % 10
+    domain = 92  # its own: not one the tests (1-89) or the other benchmarks use (tests/ros_common.py)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     runs = {"node": [], "node_record": []}
     with tempfile.TemporaryDirectory() as d:

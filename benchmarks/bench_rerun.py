@@ -79,8 +79,8 @@ def in_process(args) -> None:
 
 def _node_once(rerun: str, args, tmp: Path) -> tuple[float, float]:
     node = Path(sys.executable).with_name("railsim-node")
-    # domain 101: outside the 1-100 the ROS tests draw from
-    env = dict(os.environ, ROS_DOMAIN_ID="101", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    # its own domain: not one the tests (1-89) or the other benchmarks use (tests/ros_common.py)
+    env = dict(os.environ, ROS_DOMAIN_ID="93", ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     # quoted: ROS reads a bare off as the boolean false
     params = {"dt_s": args.dt, "duration_s": args.duration, "field_rate_hz": args.field_rate,
               "record_path": "''", "real_time_factor": 0.0, "rerun": f"'{rerun}'", "rerun_path": str(tmp / "node.rrd")}

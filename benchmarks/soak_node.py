@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import random
 import shutil
 import signal
 import subprocess
@@ -92,7 +91,7 @@ def _args(argv):
 
 
 def _env() -> tuple[int, dict]:
-    domain = random.Random(os.getpid() ^ time.time_ns()).randrange(1, 101)
+    domain = 94  # its own: not one the tests (1-89) or the other benchmarks use (tests/ros_common.py)
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
                FASTRTPS_DEFAULT_PROFILES_FILE=str(DDS_PROFILE), FASTDDS_DEFAULT_PROFILES_FILE=str(DDS_PROFILE))
     env.pop("ROS_LOCALHOST_ONLY", None)
@@ -309,9 +308,13 @@ def main(argv=None) -> int:
         started = time.monotonic()
         while proc.poll() is None and time.monotonic() - started < a.minutes * 60:
             clock.spin_for(a.sample_s)
-            cpu = ps.cpu_times()
-            samples.append(Sample(time.monotonic() - started, clock.sim_s, ps.memory_info().rss / 1e6,
-                                  _anon_mb(proc.pid), cpu.user + cpu.system, *_probe_mb(probe)))
+            try:
+                cpu = ps.cpu_times()
+                sample = Sample(time.monotonic() - started, clock.sim_s, ps.memory_info().rss / 1e6,
+                                _anon_mb(proc.pid), cpu.user + cpu.system, *_probe_mb(probe))
+            except (psutil.NoSuchProcess, FileNotFoundError, StopIteration):
+                break  # the node exited (a signal from outside, a failure) while it was sampled
+            samples.append(sample)
             s = samples[-1]
             print(f"  {s.wall_s / 60:6.2f} min  sim {s.sim_s:9.3f} s  RSS {s.rss_mb:7.1f} MB  "
                   f"anon {s.anon_mb:7.1f} MB  CPU {s.cpu_s:8.1f} s", flush=True)

@@ -25,11 +25,16 @@ DDS_PROFILE = REPO / "msgs_config" / "fastdds_localhost.xml"
 DDS_CONFINED = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(DDS_PROFILE),  # Fast DDS 2.x (Jazzy)
                 "FASTDDS_DEFAULT_PROFILES_FILE": str(DDS_PROFILE),  # Fast DDS 3.x
                 "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
-_domains = iter(range(random.Random(os.getpid() ^ time.time_ns()).randrange(0, 50), 10**6))
+# The tests draw ids 1-89 in turn; 90-101 are the benchmarks' (each its own: bench_node 91,
+# bench_recording 92, bench_rerun 93, soak_node 94) and tests/viz/test_node_rerun.py's (101), so
+# a benchmark's node running beside the suite never answers a test's probe (a soak on an id the
+# suite drew once fed its /diagnostics to test_no_burst_after_a_stall).
+TEST_DOMAINS = 89
+_domains = iter(range(random.Random(os.getpid() ^ time.time_ns()).randrange(0, TEST_DOMAINS), 10**6))
 
 
 def next_domain() -> int:
-    return next(_domains) % 100 + 1
+    return next(_domains) % TEST_DOMAINS + 1
 
 
 @pytest.fixture

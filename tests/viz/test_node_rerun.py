@@ -21,7 +21,7 @@ from railsim_node.viz.viewer import free_port
 
 NODE = Path(sys.executable).with_name("railsim-node")
 FIELD_RATE_HZ, DURATION_S = 200.0, 0.2
-# Outside the 1-100 that the ROS and recording tests draw from (tests/ros), still a safe id on
+# Outside the 1-89 that the ROS and recording tests draw from (tests/ros), still a safe id on
 # Linux (its DDS ports stay below the ephemeral range), so their probes never see this node.
 DOMAIN_ID = 101
 
