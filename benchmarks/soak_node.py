@@ -75,6 +75,9 @@ def _args(argv):
     p.add_argument("--split-s", type=float, default=0.0,
                    help="record_split_duration_s (sim seconds; 0: one file each): a split recording's .rrd "
                         "splits with it, which frees what each writer keeps per chunk at every split")
+    # Its own domain: not one the tests (1-89) or the other benchmarks use (tests/ros_common.py).
+    p.add_argument("--domain", type=int, default=94, choices=range(94, 101), metavar="94-100",
+                   help="ROS_DOMAIN_ID of the node and its probe (another for each soak run at once)")
     p.add_argument("-p", dest="params", action="append", default=[], metavar="NAME:=VALUE",
                    help="another node parameter (e.g. -p output_rate_hz:=2000.0)")
     p.add_argument("--check-files", type=int, default=0, metavar="N",
@@ -90,12 +93,11 @@ def _args(argv):
     return a
 
 
-def _env() -> tuple[int, dict]:
-    domain = 94  # its own: not one the tests (1-89) or the other benchmarks use (tests/ros_common.py)
+def _env(domain: int) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET",
                FASTRTPS_DEFAULT_PROFILES_FILE=str(DDS_PROFILE), FASTDDS_DEFAULT_PROFILES_FILE=str(DDS_PROFILE))
     env.pop("ROS_LOCALHOST_ONLY", None)
-    return domain, env
+    return env
 
 
 class SimClock:
@@ -287,7 +289,7 @@ def main(argv=None) -> int:
     out = a.out or Path(tempfile.mkdtemp(prefix="railsim-soak-"))
     out.mkdir(parents=True, exist_ok=True)
     mcap, rrd = out / "soak.mcap", out / "soak.rrd"
-    domain, env = _env()
+    domain, env = a.domain, _env(a.domain)
     params = ["real_time_factor:=1.0", "dt_s:=1e-5", "duration_s:=0.0",
               "record_path:=''" if a.no_record else f"record_path:={mcap}",
               *(["rerun:=off"] if a.no_view else ["rerun:=save", f"rerun_path:={rrd}"]),

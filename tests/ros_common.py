@@ -26,7 +26,7 @@ DDS_CONFINED = {"FASTRTPS_DEFAULT_PROFILES_FILE": str(DDS_PROFILE),  # Fast DDS 
                 "FASTDDS_DEFAULT_PROFILES_FILE": str(DDS_PROFILE),  # Fast DDS 3.x
                 "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET"}
 # The tests draw ids 1-89 in turn; 90-101 are the benchmarks' (each its own: bench_node 91,
-# bench_recording 92, bench_rerun 93, soak_node 94) and tests/viz/test_node_rerun.py's (101), so
+# bench_recording 92, bench_rerun 93, soak_node 94-100) and tests/viz/test_node_rerun.py's (101), so
 # a benchmark's node running beside the suite never answers a test's probe (a soak on an id the
 # suite drew once fed its /diagnostics to test_no_burst_after_a_stall).
 TEST_DOMAINS = 89
