@@ -12,6 +12,7 @@ from .commands import CommandError
 from .commands.numbers import OneLineParser
 from .sim.accuracy import AccuracyWarning
 from .sim.params import ParameterError
+from .viz.allocator import configure_rerun_allocator
 
 COMMANDS = [
     "railsim_node.commands.simulate",
@@ -66,6 +67,7 @@ def main(argv: list[str] | None = None) -> int:
 def console_main() -> None:
     """The `railsim` console script. A run whose .rrd writer failed (a full disk) ends at once:
     rerun's handler at the interpreter's exit would wait on that writer forever (viz/rrd_file.py)."""
+    configure_rerun_allocator()
     code = main()
     rrd_file = sys.modules.get("railsim_node.viz.rrd_file")  # loaded only by commands that write an .rrd
     if rrd_file is not None:

@@ -35,6 +35,7 @@ from std_srvs.srv import Trigger
 from ..recording.qos import wait_for_acks
 from ..recording.writer import RecordingError
 from ..sim import ParameterError, SimulationError
+from ..viz.allocator import configure_rerun_allocator
 from .diagnostics import ChunkStats, NodeStatus
 from .instrument_messages import build_simulation
 from .messages import wire_messages
@@ -365,6 +366,7 @@ def main(args=None, exit_fast: bool = True) -> int:
     """The `railsim-node` console script. With exit_fast (the default) the process ends with
     os._exit once the sinks are closed and ROS is shut down: the interpreter's own teardown takes
     about a second here, which would break the "stop within 1 s" promise."""
+    configure_rerun_allocator()
     code = _run(args)
     if exit_fast:
         sys.stdout.flush()

@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
+from pathlib import Path
+
 import numpy as np
 import pytest
 from viz_helpers import independent_messages, picture, rrd_column, snapshot, verify
@@ -172,6 +177,18 @@ def test_simulate_writes_the_scene(tmp_path, capsys):
     za, zb = np.asarray(a[-2][0])[:, 2], np.asarray(b[-1][0])[:, 2]
     assert np.abs(za).max() > 0.01
     np.testing.assert_allclose(zb, za * 20 / scene.SceneSettings().scale, atol=1e-6)
+
+
+def test_rerun_gives_freed_memory_back_in_simulate(tmp_path):
+    """The `railsim` console script sets MIMALLOC_PURGE_DELAY=0 before rerun loads, as the node
+    does (viz/allocator.py; tests/viz/test_node_rerun.py): every mimalloc prints the value it uses."""
+    env = {k: v for k, v in os.environ.items() if k != "MIMALLOC_PURGE_DELAY"}
+    r = subprocess.run([str(Path(sys.executable).with_name("railsim")), "simulate", "--set", "solver.duration_s=0.005",
+                        "--rrd", str(tmp_path / "sim.rrd")], env={**env, "MIMALLOC_VERBOSE": "1"},
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    delays = [ln.split(":")[-1].strip() for ln in r.stderr.splitlines() if "option 'purge_delay'" in ln]
+    assert delays and set(delays) == {"0"}, r.stderr
 
 
 @pytest.mark.parametrize("argv", [["view", "{mcap}", "-o", "/proc/railsim/x.rrd"],

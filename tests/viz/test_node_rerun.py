@@ -26,8 +26,8 @@ FIELD_RATE_HZ, DURATION_S = 200.0, 0.2
 DOMAIN_ID = 101
 
 
-def _node(tmp_path: Path, **params) -> subprocess.Popen:
-    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), **DDS_CONFINED)
+def _node(tmp_path: Path, extra_env: dict | None = None, **params) -> subprocess.Popen:
+    env = dict(os.environ, ROS_DOMAIN_ID=str(DOMAIN_ID), **DDS_CONFINED, **(extra_env or {}))
     env.pop("ROS_LOCALHOST_ONLY", None)
     base = {"dt_s": "1e-5", "duration_s": str(DURATION_S), "output_rate_hz": "2000.0",
             "field_rate_hz": str(FIELD_RATE_HZ), "record_path": "''", "real_time_factor": "0.0"}
@@ -103,3 +103,17 @@ def test_default_saves_beside_the_recording_and_off_turns_it_off(tmp_path, rerun
         verify(mcap.with_suffix(".rrd"))
     else:
         assert not list(tmp_path.rglob("*.rrd")), out
+
+
+@pytest.mark.parametrize("users_value, used", [(None, "0"), ("250", "250")])
+def test_rerun_gives_freed_memory_back_in_the_node(tmp_path, monkeypatch, users_value, used):
+    """The node sets MIMALLOC_PURGE_DELAY=0 before rerun loads, unless the user has set it
+    (viz/allocator.py: the default 1000 ms kept about 280 MB of a long run's view). Every mimalloc
+    in the process prints the value it uses (MIMALLOC_VERBOSE)."""
+    monkeypatch.delenv("MIMALLOC_PURGE_DELAY", raising=False)
+    extra = {"MIMALLOC_VERBOSE": "1", **({"MIMALLOC_PURGE_DELAY": users_value} if users_value else {})}
+    proc = _node(tmp_path, extra, rerun="save", rerun_path=str(tmp_path / "node.rrd"), duration_s="0.005")
+    out = proc.communicate(timeout=120)[0]
+    assert proc.returncode == 0, out
+    delays = [ln.split(":")[-1].strip() for ln in out.splitlines() if "option 'purge_delay'" in ln]
+    assert delays and set(delays) == {used}, out
