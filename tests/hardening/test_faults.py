@@ -198,17 +198,19 @@ def test_a_full_disk_stops_with_one_line_and_keeps_what_was_written(tmp_path, op
 
 
 def test_a_batch_larger_than_the_room_left_ends_the_run_at_once(tmp_path):
-    """A disk with just the reserve free: the first batch of snapshots (1.6 MB here) passes the
-    room check, since no batch has been measured yet, and then fills the disk inside rerun's
-    writer. That run used to hang for good; it must end with the one line, and what rerun wrote
-    before the disk filled must stay readable."""
+    """A disk with the reserve free and a little more: the first batch of snapshots (1.6 MB here)
+    passes the room check, since no batch has been measured yet, and then fills the disk inside
+    rerun's writer. That run used to hang for good; it must end with the one line, and what rerun
+    wrote before the disk filled must stay readable. The little more (256 KiB) is for the fixed
+    geometry (about 130 kB), which rerun's writer thread may or may not have written by the
+    check: with 64 KiB, on a loaded machine it was written first and the check refused the batch."""
     from railsim_node.viz.rrd_file import DiskRoom, free_bytes
     full = tmp_path / "full"
     mount_tmpfs(full, "4m")
     try:
         filler = full / "filler"
         with open(filler, "wb") as f:
-            f.write(bytes(max(0, free_bytes(filler) - DiskRoom.MIN_RESERVE_BYTES - (64 << 10))))
+            f.write(bytes(max(0, free_bytes(filler) - DiskRoom.MIN_RESERVE_BYTES - (256 << 10))))
         target = full / "run.rrd"
         partial = target.with_name(target.name + ".partial")
         proc = start("simulate", *LONG, "--rrd", target)
@@ -216,6 +218,7 @@ def test_a_batch_larger_than_the_room_left_ends_the_run_at_once(tmp_path):
         assert proc.returncode == 2, err
         ours = [ln for ln in err.splitlines() if ln.startswith("railsim simulate:")]
         assert len(ours) == 1 and "No space left on device" in ours[0] and str(partial) in ours[0], err
+        assert "a batch needs" not in ours[0], err  # rerun's writer met the full disk, not the room check
         assert "Traceback" not in err, err
         rrd, _warning = readable_rrd(partial, tmp_path)
         assert rrd_time_range(rrd) is not None

@@ -230,7 +230,8 @@ def test_full_disk_stops_with_the_file_named_and_keeps_what_was_written(ros_env,
     """The case "rrd past the reserve": the disk has just the view's reserve free, so the first batch of
     1000 snapshots (about 4 MB) fills it inside rerun's writer; the node must still end at once."""
     params = dict(FULL_DISK)
-    if outputs == "rrd past the reserve":
+    past_the_reserve = outputs == "rrd past the reserve"
+    if past_the_reserve:
         _fill_to_the_reserve(small_disk)
         outputs = "rrd"
     if outputs in ("mcap", "both"):
@@ -244,6 +245,7 @@ def test_full_disk_stops_with_the_file_named_and_keeps_what_was_written(ros_env,
     assert len(errors) == 1, out
     assert "No space left on device" in errors[0], out
     assert any(str(small_disk / f"run.{ext}") in errors[0] for ext in ("mcap", "rrd")), out
+    assert not (past_the_reserve and "a batch needs" in errors[0]), out  # rerun's writer met it, not the check
     if outputs != "rrd":
         _assert_mcap_recoverable(small_disk / "run.mcap", tmp_path / "recovered.mcap")
     if outputs != "mcap":
@@ -251,9 +253,12 @@ def test_full_disk_stops_with_the_file_named_and_keeps_what_was_written(ros_env,
 
 
 def _fill_to_the_reserve(disk: Path) -> None:
+    """Leave the view's reserve free and 256 KiB more, for the fixed geometry (about 130 kB) that
+    rerun's writer thread may write before the first batch's room check (with 64 KiB more, on a
+    loaded machine, the check then refused the batch; tests/hardening/test_faults.py)."""
     from railsim_node.viz.rrd_file import DiskRoom, free_bytes
     with open(disk / "filler", "wb") as f:
-        f.write(bytes(max(0, free_bytes(disk / "filler") - DiskRoom.MIN_RESERVE_BYTES - (64 << 10))))
+        f.write(bytes(max(0, free_bytes(disk / "filler") - DiskRoom.MIN_RESERVE_BYTES - (256 << 10))))
 
 
 def _assert_mcap_recoverable(path: Path, out: Path) -> None:
