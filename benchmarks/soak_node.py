@@ -289,7 +289,7 @@ def main(argv=None) -> int:
     out = a.out or Path(tempfile.mkdtemp(prefix="railsim-soak-"))
     out.mkdir(parents=True, exist_ok=True)
     mcap, rrd = out / "soak.mcap", out / "soak.rrd"
-    domain, env = a.domain, _env(a.domain)
+    env = _env(a.domain)
     params = ["real_time_factor:=1.0", "dt_s:=1e-5", "duration_s:=0.0",
               "record_path:=''" if a.no_record else f"record_path:={mcap}",
               *(["rerun:=off"] if a.no_view else ["rerun:=save", f"rerun_path:={rrd}"]),
@@ -301,7 +301,7 @@ def main(argv=None) -> int:
     print("node:", " ".join(cmd), flush=True)
     log = open(out / "node.log", "w")
     proc = subprocess.Popen(cmd, env=env, cwd=out, stdout=log, stderr=subprocess.STDOUT)
-    clock = SimClock(domain)
+    clock = SimClock(a.domain)
     samples: list[Sample] = []
     try:
         ps = psutil.Process(proc.pid)
@@ -317,7 +317,7 @@ def main(argv=None) -> int:
             except (psutil.NoSuchProcess, FileNotFoundError, StopIteration):
                 break  # the node exited (a signal from outside, a failure) while it was sampled
             samples.append(sample)
-            s = samples[-1]
+            s = sample
             print(f"  {s.wall_s / 60:6.2f} min  sim {s.sim_s:9.3f} s  RSS {s.rss_mb:7.1f} MB  "
                   f"anon {s.anon_mb:7.1f} MB  CPU {s.cpu_s:8.1f} s", flush=True)
     finally:

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from viz_helpers import independent_messages, picture, rrd_column, snapshot, verify
+from viz_helpers import independent_messages, mimalloc_purge_delays, picture, rrd_column, snapshot, verify
 
 from railsim_node.cli import main
 from railsim_node.viz import scene
@@ -187,7 +187,7 @@ def test_rerun_gives_freed_memory_back_in_simulate(tmp_path):
                         "--rrd", str(tmp_path / "sim.rrd")], env={**env, "MIMALLOC_VERBOSE": "1"},
                        capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
-    delays = [ln.split(":")[-1].strip() for ln in r.stderr.splitlines() if "option 'purge_delay'" in ln]
+    delays = mimalloc_purge_delays(r.stderr)
     assert delays and set(delays) == {"0"}, r.stderr
 
 

@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from ros_common import DDS_CONFINED
-from viz_helpers import listening_hosts, rrd_column, verify
+from viz_helpers import listening_hosts, mimalloc_purge_delays, rrd_column, verify
 
 from railsim_node.viz import scene
 from railsim_node.viz.rrd import rrd_entity_rows, rrd_time_range
@@ -115,5 +115,5 @@ def test_rerun_gives_freed_memory_back_in_the_node(tmp_path, monkeypatch, users_
     proc = _node(tmp_path, extra, rerun="save", rerun_path=str(tmp_path / "node.rrd"), duration_s="0.005")
     out = proc.communicate(timeout=120)[0]
     assert proc.returncode == 0, out
-    delays = [ln.split(":")[-1].strip() for ln in out.splitlines() if "option 'purge_delay'" in ln]
+    delays = mimalloc_purge_delays(out)
     assert delays and set(delays) == {used}, out

@@ -92,3 +92,9 @@ def listening_hosts(port: int) -> set[str]:
             raw = b"".join(raw[i:i + 4][::-1] for i in range(0, len(raw), 4))
             hosts.add(str(ipaddress.ip_address(raw)))
     return hosts
+
+
+def mimalloc_purge_delays(text: str) -> list[str]:
+    """The purge delay each mimalloc of a process reports at start-up with MIMALLOC_VERBOSE=1
+    (lines like "mimalloc: option 'purge_delay': 0")."""
+    return [ln.split(":")[-1].strip() for ln in text.splitlines() if "option 'purge_delay'" in ln]
