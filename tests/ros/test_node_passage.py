@@ -100,6 +100,15 @@ def _by_topic(messages) -> dict[str, list[tuple[int, bytes]]]:
     return out
 
 
+def _diagnostics_in(path: Path) -> list[dict]:
+    """The values of every /diagnostics message of a recording (read by rosbags)."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+    return [{**_diag(msg), "message": msg.status[0].message}
+            for msg in (deserialize_message(data, DiagnosticArray)
+                        for topic, _, data in _messages(path) if topic == "/diagnostics")]
+
+
 def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, node_processes, site, offline,
                                                                            tmp_path):
     from diagnostic_msgs.msg import DiagnosticArray
@@ -420,52 +429,44 @@ def _new_worker(probe, node, old: set[int]) -> int:
     return found[0]
 
 
-def _passage_diagnostics(probe) -> list[tuple[str, dict]]:
-    """(message, values) of every /diagnostics status the node sends from now on."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    got: list[tuple[str, dict]] = []
-    probe.node.create_subscription(DiagnosticArray, "/diagnostics",
-                                   lambda m: got.append((m.status[0].message, _diag(m))), 100)
-    return got
-
-
 def test_a_killed_worker_has_its_groups_rerun_and_the_passage_completes(probe, node_processes, site, tmp_path):
+    """The worker killed as soon as it exists (waiting for anything first would race with it
+    finishing its group); /diagnostics read from the recording, which holds every one the node
+    published (a subscriber may match only after a passage this short has ended). dt 2e-5: the
+    group computes for seconds, not one."""
     import signal
     from railsim_node.recording import Recording
-    diagnostics = _passage_diagnostics(probe)
     record = tmp_path / "rerun.mcap"
-    node = node_processes(_node_params(site, 1, record_path=str(record), real_time_factor=0.0, workers=1))
-    assert probe.spin_until(lambda: diagnostics, STARTUP_TIMEOUT_S), node.log()  # matched: none missed
+    node = node_processes(_node_params(site, 1, record_path=str(record), real_time_factor=0.0, workers=1,
+                                       dt_s=2e-5))
     os.kill(_new_worker(probe, node, set()), signal.SIGKILL)
     assert probe.spin_until(lambda: node.proc.poll() is not None, PASSAGE_TIMEOUT_S), node.log()
     assert node.wait(0) == 0, node.log()
     assert "rerunning 1 unfinished group(s) on a fresh pool" in node.log()
     assert Recording(record).complete
-    states = [d["passage_state"] for _, d in diagnostics]
+    diagnostics = _diagnostics_in(record)
+    states = [d["passage_state"] for d in diagnostics]
     assert states and states[-1] == "done" and "failed" not in states, states
-    assert diagnostics[-1][1]["groups_done"] == "1"
+    assert diagnostics[-1]["groups_done"] == "1"
 
 
 def test_a_second_worker_death_fails_the_passage_in_one_line_and_the_node_stays_up(probe, node_processes, site,
                                                                                     tmp_path):
-    """Both the worker and the one that reruns its groups killed: the passage stops (one line on
-    the log, state failed in /diagnostics), its recording has no summary (it does not look
-    complete), and the node answers its services until it is stopped."""
+    """Both the worker and the one that reruns its groups killed, each as soon as it exists: the
+    passage stops (one line on the log, state failed in /diagnostics: read from the recording, as
+    `recover` completes it), its recording has no summary (it does not look complete), and the
+    node answers its services until it is stopped."""
     import signal
     from railsim_node.recording import Recording
-    diagnostics = _passage_diagnostics(probe)
+    from railsim_node.recording.recover import recover
     record = tmp_path / "failed.mcap"
     node = node_processes(_node_params(site, 2, record_path=str(record), real_time_factor=0.0, workers=1,
                                        exit_on_done=False))
-    assert probe.spin_until(lambda: diagnostics, STARTUP_TIMEOUT_S), node.log()  # matched: none missed
     first = _new_worker(probe, node, set())
     os.kill(first, signal.SIGKILL)
     assert probe.spin_until(lambda: "rerunning 2 unfinished group(s)" in node.log(), STARTUP_TIMEOUT_S), node.log()
     os.kill(_new_worker(probe, node, {first}), signal.SIGKILL)
-    assert probe.spin_until(lambda: any(d["passage_state"] == "failed" for _, d in diagnostics)
-                            and "train passage failed" in node.log(), STARTUP_TIMEOUT_S), node.log()
-    message = [m for m, d in diagnostics if d["passage_state"] == "failed"][-1]
-    assert "a worker process died again" in message, message
+    assert probe.spin_until(lambda: "train passage failed" in node.log(), STARTUP_TIMEOUT_S), node.log()
     errors = [ln for ln in node.log().splitlines() if "train passage failed" in ln]
     assert len(errors) == 1 and "died again" in errors[0] and "without its summary" in errors[0], node.log()
     assert node.proc.poll() is None, node.log()  # exit_on_done false: the node stays up
@@ -475,6 +476,10 @@ def test_a_second_worker_death_fails_the_passage_in_one_line_and_the_node_stays_
     node.signal(signal.SIGINT)
     assert node.wait(STARTUP_TIMEOUT_S) == 1, node.log()
     assert not Recording(record).complete  # closing the node did not add a summary
+    recovered = tmp_path / "recovered.mcap"
+    recover(record, recovered)
+    failed = [d["message"] for d in _diagnostics_in(recovered) if d["passage_state"] == "failed"]
+    assert len(failed) == 1 and "a worker process died again" in failed[0], failed
 
 
 # A real solver failure through the node's scenario, as the command's test has it
@@ -508,41 +513,28 @@ def _failing_group_span_s(site: Path) -> tuple[float, float]:
     return group.start_step * dt_s, (group.start_step + group.n_steps) * dt_s
 
 
-def _diagnostics_in(path: Path) -> list[dict]:
-    """The values of every /diagnostics message of a recording (read by rosbags)."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    from rclpy.serialization import deserialize_message
-    return [{**_diag(msg), "message": msg.status[0].message}
-            for msg in (deserialize_message(data, DiagnosticArray)
-                        for topic, _, data in _messages(path) if topic == "/diagnostics")]
-
-
 @pytest.mark.parametrize("exit_on_done", [False, True], ids=["stays-up", "exit-on-done"])
 def test_a_group_whose_solver_fails_fails_the_passage_in_one_line(probe, node_processes, site, tmp_path,
                                                                    exit_on_done):
     """The passage stops: one line on the log naming the group, its wheels and the passage time,
     state failed in /diagnostics, the recording without its summary (`recover` completes what was
-    published, the failure included); the node stays up (its services answer) unless exit_on_done,
+    published, the failure included: /diagnostics are read from there, since a subscriber may
+    match only after the failure); the node stays up (its services answer) unless exit_on_done,
     when it exits 1."""
     import re
     import signal
     from railsim_node.recording import Recording
     from railsim_node.recording.recover import recover
-    diagnostics = _passage_diagnostics(probe)
     record = tmp_path / "solver.mcap"
     params = _node_params(site, FAILING_WAGONS, record_path=str(record), real_time_factor=0.0, workers=1,
                           exit_on_done=exit_on_done)
     params["scenario_set"] = "'" + "; ".join([*_train_sets(FAILING_WAGONS), *FAILING_SETS]) + "'"
     node = node_processes(params)
-    assert probe.spin_until(lambda: diagnostics, STARTUP_TIMEOUT_S), node.log()  # matched: none missed
-    failed = lambda: [m for m, d in diagnostics if d["passage_state"] == "failed"]  # noqa: E731
     if exit_on_done:
         assert probe.spin_until(lambda: node.proc.poll() is not None, PASSAGE_TIMEOUT_S), node.log()
         assert node.wait(0) == 1, node.log()
-        assert probe.spin_until(failed, 10), diagnostics[-1:]  # sent before the exit (acknowledged)
     else:
-        assert probe.spin_until(lambda: failed() and "train passage failed" in node.log(), PASSAGE_TIMEOUT_S), \
-            node.log()
+        assert probe.spin_until(lambda: "train passage failed" in node.log(), PASSAGE_TIMEOUT_S), node.log()
         assert node.proc.poll() is None, node.log()  # the node stays up
         answer = probe.trigger("pause")
         assert not answer.success and "failed" in answer.message
@@ -557,9 +549,6 @@ def test_a_group_whose_solver_fails_fails_the_passage_in_one_line(probe, node_pr
     into_s = float(re.search(r"failed ([0-9.]+) s into its run", line).group(1))
     assert 0 < into_s < end_s - start_s, line
     assert f"at sim time {start_s + into_s:.6f} s" in line, line
-    assert "wheel group 3 (wheels 12-15)" in failed()[-1], failed()
-    final = [d for _, d in diagnostics if d["passage_state"] == "failed"][-1]
-    assert final["groups_done"] == "3" and final["n_groups"] == str(FAILING_WAGONS), final
 
     assert record.exists() and not Recording(record).complete
     if not exit_on_done:
@@ -569,8 +558,11 @@ def test_a_group_whose_solver_fails_fails_the_passage_in_one_line(probe, node_pr
     recovered = tmp_path / "recovered.mcap"
     recover(record, recovered)
     assert Recording(recovered).complete
-    states = [d["passage_state"] for d in _diagnostics_in(recovered)]
-    assert states[-1] == "failed" and states.count("failed") == 1, states
+    diagnostics = _diagnostics_in(recovered)
+    failed = [d for d in diagnostics if d["passage_state"] == "failed"]
+    assert len(failed) == 1 and diagnostics[-1] is failed[0], [d["passage_state"] for d in diagnostics]
+    assert "wheel group 3 (wheels 12-15)" in failed[0]["message"], failed
+    assert failed[0]["groups_done"] == "3" and failed[0]["n_groups"] == str(FAILING_WAGONS), failed
 
 
 class _FailingPassage:
