@@ -266,6 +266,33 @@ def new_recording(recording_id: str) -> rr.RecordingStream:
 
 
 @dataclass(frozen=True)
+class Streams:
+    """A scene's recording stream and the blueprint stream its default blueprint goes through.
+    Both go on from file to file (Scene.continued_in): rerun-sdk 0.41 keeps about 0.1 MB, and
+    more for each entity logged, of every stream a process made until it ends, and its
+    `set_sinks(default_blueprint=)` makes a new blueprint stream at each call: a stream or two
+    per file grew a split view by about 3 MB a file (benchmarks/sink_memory.py view --split-s)."""
+
+    data: rr.RecordingStream
+    blueprint: rr.RecordingStream
+
+    @classmethod
+    def new(cls, recording_id: str) -> "Streams":
+        # as rerun's create_in_memory_blueprint makes its blueprint stream, but kept
+        bp = rr.RecordingStream._from_native(rr.bindings.new_blueprint(
+            application_id=APP_ID, make_default=False, make_thread_default=False, default_enabled=True))
+        bp.set_time("blueprint", sequence=0)
+        return cls(new_recording(recording_id), bp)
+
+    def set_sinks(self, sinks: list, default_blueprint: rrb.Blueprint) -> None:
+        """`data.set_sinks(*sinks, default_blueprint=...)`, the blueprint logged to a fresh memory
+        sink of the kept blueprint stream, which set_sinks drains into the new sinks."""
+        storage = self.blueprint.memory_recording().storage
+        default_blueprint._log_to_stream(self.blueprint)
+        rr.bindings.set_sinks(sinks, default_blueprint=storage, recording=self.data.to_native())
+
+
+@dataclass(frozen=True)
 class Outputs:
     """Where a scene goes: any combination rerun allows."""
 
@@ -282,7 +309,9 @@ class Scene:
     """Logs the scene of one run to a rerun recording stream."""
 
     def __init__(self, geometry: SceneGeometry, outputs: Outputs,
-                 settings: SceneSettings | None = None, recording_id: str | None = None):
+                 settings: SceneSettings | None = None, recording_id: str | None = None,
+                 streams: Streams | None = None):
+        """`streams`: the streams to go on with (continued_in) instead of new ones."""
         self.geometry = geometry
         self.settings = settings or SceneSettings()
         self.outputs = outputs
@@ -291,7 +320,8 @@ class Scene:
             # per run, so a viewer shows runs side by side instead of merging them.
             live = outputs.spawn or outputs.connect_url or outputs.serve_bind
             recording_id = str(uuid.uuid4()) if live else f"{geometry.name}-{geometry.scenario_key}"
-        self.rec = new_recording(recording_id)
+        self.streams = streams if streams is not None else Streams.new(recording_id)
+        self.rec = self.streams.data
         self.frames_logged = 0
         self.samples_logged = 0
         self._field_counter = 0  # snapshots seen, for frame_every
@@ -327,7 +357,7 @@ class Scene:
         if not sinks:
             raise ValueError("Scene needs at least one output (save, spawn, connect or serve)")
         try:
-            self.rec.set_sinks(*sinks, default_blueprint=blueprint(self.geometry, self.settings))
+            self.streams.set_sinks(sinks, blueprint(self.geometry, self.settings))
         except RuntimeError as exc:  # rerun-sdk 0.41: "Failed to create file: ..." and the like
             if out.save_path is None:
                 raise
@@ -579,14 +609,14 @@ class Scene:
             self._room.grown(kind, items)
 
     def continued_in(self, save_path: Path) -> "Scene":
-        """This scene closed, and a new one saved to `save_path` that goes on where it stopped
-        (the same recording id, so a viewer opening the files together shows one run; the
-        decimation's phase and the vehicle's reference carried over)."""
+        """This scene's file completed, and a new scene saved to `save_path` that goes on where
+        it stopped: on the same streams (see Streams), the file sink replaced, which closes the
+        old file with its footer; the same recording id, so a viewer opening the files together
+        shows one run; the decimation's phase and the vehicle's reference carried over."""
         if self.outputs.spawn or self.outputs.connect_url or self.outputs.serve_bind:
             raise ValueError("only a scene saved to a file alone can go on in another file")
-        self.close()
-        nxt = Scene(self.geometry, Outputs(save_path=Path(save_path)), self.settings,
-                    recording_id=self.rec.get_recording_id())
+        flush_to_file(self.rec, self.outputs.save_path)  # a writer that failed raises here, naming the file
+        nxt = Scene(self.geometry, Outputs(save_path=Path(save_path)), self.settings, streams=self.streams)
         nxt.frames_logged, nxt.samples_logged = self.frames_logged, self.samples_logged
         nxt._field_counter, nxt._last_impact_s = self._field_counter, self._last_impact_s
         nxt._vehicle_ref = self._vehicle_ref

@@ -115,6 +115,21 @@ def test_a_split_recordings_view_splits_with_it_file_for_file(tmp_path):
         assert verify.returncode == 0, verify.stderr  # closed with its footer
     assert drawn == snapshots
     assert len(ids) == 1
+    # each file has the whole default blueprint (the scene sends it through one kept blueprint
+    # stream, whose memory sink set_sinks drains: the files after the first would lack it if
+    # that sink were not fresh for each)
+    layouts = [_blueprint_entities(rrd) for rrd in rrds]
+    assert "/viewport" in layouts[0] and all(layout == layouts[0] for layout in layouts), layouts
+
+
+def _blueprint_entities(rrd: Path) -> list[str]:
+    """The entity paths of the file's blueprint, each view's and container's id as `*` (the
+    scene builds the blueprint anew for each file, with new ids)."""
+    import re
+    reader = open_rrd(rrd)
+    [blueprint] = reader.blueprints()
+    paths = {c.entity_path for c in reader.stream(store=blueprint).to_chunks()}
+    return sorted(re.sub(r"/[0-9a-f]{8}-[0-9a-f-]{27}", "/*", path) for path in paths)
 
 
 def test_a_split_view_with_its_own_name_numbers_its_files(tmp_path):

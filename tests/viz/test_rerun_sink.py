@@ -70,6 +70,24 @@ def test_frame_every_decimates(short_scenario, run_sim, tmp_path):
     verify(path)
 
 
+def test_a_split_goes_on_in_the_same_streams(short_scenario, tmp_path):
+    """rerun-sdk keeps every stream a process made until it ends (scene.Streams): the files of a
+    split view are written through one recording stream and one blueprint stream, not new ones
+    per file (benchmarks/sink_memory.py view --split-s measures what that saves)."""
+    sim = Simulation(short_scenario)
+    sink = RerunSink(tmp_path / "v.rrd", sim, min_batch_frames=1)
+    first = sink.scene.streams
+    for i in range(3):
+        sink.write(sim.step(200))
+        sink.split(tmp_path / f"v_{i + 1}.rrd")
+    sink.write(sim.step(200))
+    assert sink.scene.streams.data is first.data and sink.scene.streams.blueprint is first.blueprint
+    sink.close()
+    for path in [tmp_path / "v.rrd", *(tmp_path / f"v_{i + 1}.rrd" for i in range(3))]:
+        verify(path)
+        assert rrd_entity_rows(path)["/world/rail"] > 0, path  # each file has its own part of the run
+
+
 def test_no_wall_clock_in_file(short_run):
     """Deterministic content: only the sim_time timeline (no log_time / log_tick)."""
     from rerun.chunk import RrdReader
