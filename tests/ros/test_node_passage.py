@@ -29,7 +29,13 @@ PASSAGES = [(1, 1), (2, 2)]
 PHYSICAL = {"dt_s": 1e-4, "speed_kmh": 90.0, "duration_s": 0.02, "output_rate_hz": 2000.0, "field_rate_hz": 500.0}
 OFFLINE_SETS = ["solver.dt_s=1e-4", "vehicle.speed_kmh=90.0", "solver.duration_s=0.02",
                 "output.rate_hz=2000.0", "output.field_rate_hz=500.0"]
-INSTRUMENT_RATE_HZ = 1000.0  # a few thousand messages a second: the subscriber keeps up on a loaded machine
+INSTRUMENT_RATE_HZ = 1000.0  # a few thousand messages a second
+# The instruments' publishers keep this many unacknowledged messages (the site's default is 1000,
+# 1 s at this rate): more than a passage here has, so that this process's subscriber, which may
+# fall seconds behind on a loaded machine, still gets every one (with 1000 it lost 55 of a topic
+# beside a soak and two other CPU-bound processes). What a slower subscriber loses with the
+# default depth is the documented QoS (docs/ros.md), not what this file tests.
+INSTRUMENT_HISTORY = 10_000
 PASSAGE_TIMEOUT_S = 600.0  # computing the wagon's group under the load of other jobs, then playing it
 RAILSIM = Path(sys.executable).with_name("railsim")
 
@@ -40,9 +46,10 @@ def _diag(msg) -> dict:
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory) -> Path:
-    """The default site's instruments at INSTRUMENT_RATE_HZ."""
+    """The default site's instruments at INSTRUMENT_RATE_HZ, their topics' history INSTRUMENT_HISTORY."""
     data = yaml.safe_load((REPO / "msgs_config" / "instruments.yaml").read_text())
     data["defaults"]["rate_hz"] = INSTRUMENT_RATE_HZ
+    data["topics"]["qos"]["depth"] = INSTRUMENT_HISTORY
     path = tmp_path_factory.mktemp("site") / "site.yaml"
     path.write_text(yaml.safe_dump(data))
     return path
@@ -132,7 +139,7 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
     assert probe.spin_until(lambda: matched >= set(topic_types), STARTUP_TIMEOUT_S), (matched, node.log())
     reliable = [t for t in topic_types if t != "/clock"]  # /clock: best effort, depth 1 (ROS convention)
     assert probe.trigger("resume").success
-    # spinning meanwhile (the node's reliable publishers keep the last 1000 unacknowledged messages)
+    # spinning meanwhile (the instruments' publishers keep the last INSTRUMENT_HISTORY unacknowledged messages)
     assert probe.spin_until(lambda: node.proc.poll() is not None, PASSAGE_TIMEOUT_S), node.log()
     assert node.wait(0) == 0, node.log()
     total = sum(1 for m in off if m[0] in reliable)
