@@ -118,7 +118,6 @@ def _diagnostics_in(path: Path) -> list[dict]:
 
 def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, node_processes, site, offline,
                                                                            tmp_path):
-    from diagnostic_msgs.msg import DiagnosticArray
     from railsim_node.recording import Recording
     offline, wagons, workers = offline
     off = _messages(offline)
@@ -129,8 +128,6 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
     for t, q in qos.items():  # this subscriber holds the whole passage: taking one message per spin
         q.depth = max(q.depth, counts[t])  # it may fall behind the node on a loaded machine
     got, matched = _subscribe_raw(probe, topic_types, qos)
-    diagnostics = []
-    probe.node.create_subscription(DiagnosticArray, "/diagnostics", lambda m: diagnostics.append(_diag(m)), 100)
 
     record = tmp_path / "node.mcap"
     node = node_processes(_node_params(site, wagons, record_path=str(record), real_time_factor=1.0,
@@ -163,7 +160,10 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
     sim_span_s = (in_file[load][-1][0] - in_file[load][0][0]) / NS
     assert last - first >= 0.8 * sim_span_s - 0.2, (last - first, sim_span_s)  # 0.2 s: one tick's batch each end
 
-    # /diagnostics: computed ahead before playing, then played without a stall to the end
+    # /diagnostics, as the node published them (its recording: while paused the node publishes
+    # none, so a subscriber that matched late may see only the play): computed ahead before
+    # playing, then played without a stall to the end
+    diagnostics = _diagnostics_in(record)
     states = [d["passage_state"] for d in diagnostics]
     assert "computing" in states and states[-1] == "done", states
     final = diagnostics[-1]
