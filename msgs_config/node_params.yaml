@@ -22,6 +22,7 @@ railsim_node:
     chunk_period_s: 0.1               # [0.01, 0.5]
     start_paused: false               # true: wait for ~/resume or ~/step
     exit_on_done: true
+    exit_ack_timeout_s: 5.0           # at the end, wait this long for reliable subscribers' acknowledgements
     topic_map: ""                     # "" = msgs_config/topics.yaml
     instruments_file: ""              # wayside instruments, e.g. msgs_config/instruments.yaml; "" = none
     # recording (railsim_node.recording, issue 4)

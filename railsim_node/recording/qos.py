@@ -108,14 +108,16 @@ def playback_qos(profiles: list[QoSProfile]) -> QoSProfile:
         liveliness_lease_duration=base.liveliness_lease_duration)
 
 
-def wait_for_acks(publishers, timeout_s: float) -> bool:
+def wait_for_acks(publishers, timeout_s: float) -> list[str]:
     """Wait (at most timeout_s in all) until reliable subscribers have acknowledged everything
-    the publishers sent. A process that exits right after its last publish otherwise takes the
-    unacknowledged tail of a burst with it (DDS drops a destroyed writer's history)."""
+    the publishers sent; the topics whose subscribers had not. A process that exits right after
+    its last publish otherwise takes the unacknowledged tail of a burst with it (DDS drops a
+    destroyed writer's history)."""
     import time
     deadline = time.monotonic() + timeout_s
-    acked = True
+    late = []
     for pub in publishers:
         left = max(0.0, deadline - time.monotonic())
-        acked = pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and acked
-    return acked
+        if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            late.append(pub.topic_name)
+    return late

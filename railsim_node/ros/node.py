@@ -49,7 +49,6 @@ from .topics import load_topic_map
 
 NODE_NAME = "railsim_node"
 WARMUP_STEPS = 1000
-ACK_TIMEOUT_S = 5.0  # at exit, a subscriber slower than this is not waited for
 
 
 class RailsimNode(Node):
@@ -379,6 +378,17 @@ def _ignore(signum, frame) -> None:
     pass
 
 
+def _wait_for_acks(node: RailsimNode) -> None:
+    """What a subscriber slower than exit_ack_timeout_s has not acknowledged goes with the node's
+    writers: say which topics, rather than let it go unnoticed."""
+    timeout_s = node.get_parameter("exit_ack_timeout_s").value
+    late = wait_for_acks(node.publishers, timeout_s)
+    if late:
+        node.get_logger().warning(
+            f"reliable subscribers had not acknowledged the last messages of {', '.join(late)} within "
+            f"exit_ack_timeout_s = {timeout_s:g} s: they may miss them (a larger exit_ack_timeout_s waits longer)")
+
+
 def _run(args) -> int:
     # rclpy's own handler stops the node on SIGINT as on SIGTERM (it shuts the context down; the
     # loop and the callbacks end, and the sinks close on the normal path) and then calls the
@@ -404,7 +414,7 @@ def _run(args) -> int:
             executor.spin_once(timeout_sec=0.1)
         code = node.exit_code
         if rclpy.ok():  # ran to duration_s: reliable subscribers get the last chunk before we go
-            wait_for_acks(node.publishers, ACK_TIMEOUT_S)
+            _wait_for_acks(node)
     except ExternalShutdownException:
         code = node.exit_code if node is not None else 0
     except RCLError:

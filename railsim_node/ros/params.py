@@ -80,6 +80,9 @@ NODE_SETTINGS = [
                 (0.01, 0.5)),
     NodeSetting("start_paused", False, "start paused (~/resume or ~/step to go), e.g. until subscribers are up"),
     NodeSetting("exit_on_done", True, "exit (code 0) when duration_s is reached; false: stay up, paused"),
+    NodeSetting("exit_ack_timeout_s", 5.0, "at the end (exit_on_done), wait at most this long for reliable "
+                                           "subscribers to acknowledge the last messages, s; 0 = do not wait",
+                (0.0, 3600.0)),
     NodeSetting("topic_map", "", "topic map YAML; '' = msgs_config/topics.yaml (start-up only)"),
     NodeSetting("instruments_file", "", "wayside instruments YAML (e.g. msgs_config/instruments.yaml): their "
                                         "topics under /railsim/instruments; '' = none (start-up only)"),

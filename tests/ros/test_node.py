@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import signal
+import subprocess
+import sys
 import time
 
 import pytest
@@ -71,6 +73,50 @@ def test_every_sample_once_in_order_with_clock(probe, start_node, builder):
     assert scen["solver"]["dt_s"] == FAST["dt_s"] and scen["output"]["rate_hz"] == FAST["output_rate_hz"]
     diag = _diag(got["/diagnostics"][-1])
     assert diag["state"] == "done" and float(diag["sim_time_s"]) == pytest.approx(FAST["duration_s"])
+
+
+# A reliable SAMPLE_TOPIC reader in another process: "ready" once the node has matched it (the
+# probe's handshake: the node answered a client made after the reader), then it waits to be stopped.
+SUBSCRIBER = """
+import sys, time
+import rclpy
+from geometry_msgs.msg import WrenchStamped
+from rcl_interfaces.srv import ListParameters
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+rclpy.init()
+node = rclpy.create_node("slow_subscriber")
+node.create_subscription(WrenchStamped, sys.argv[1], lambda m: None,
+                         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
+client = node.create_client(ListParameters, "/railsim_node/list_parameters")
+client.wait_for_service(timeout_sec=120)
+while True:
+    future = client.call_async(ListParameters.Request())
+    rclpy.spin_until_future_complete(node, future, timeout_sec=2)
+    if future.done():
+        break
+print("ready", flush=True)
+while True:
+    time.sleep(1)
+"""
+
+
+def test_a_subscriber_slower_than_exit_ack_timeout_is_named_at_exit(probe, start_node, ros_env):
+    """At duration_s the node waits exit_ack_timeout_s for its reliable subscribers; one that has
+    not acknowledged by then (here stopped with SIGSTOP: it acknowledges nothing) may miss the last
+    messages, and the node says so, naming the topic, and still exits 0."""
+    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, SAMPLE_TOPIC], env=ros_env[1],
+                           stdout=subprocess.PIPE, text=True)
+    try:
+        node = start_node(start_paused=True, exit_ack_timeout_s=1.0)
+        assert sub.stdout.readline().strip() == "ready", node.log()
+        sub.send_signal(signal.SIGSTOP)
+        assert probe.trigger("resume").success
+        assert node.wait(60) == 0, node.log()
+        warnings = [ln for ln in node.log().splitlines() if "exit_ack_timeout_s = 1 s" in ln]
+        assert len(warnings) == 1 and SAMPLE_TOPIC in warnings[0], node.log()
+    finally:
+        sub.kill()
+        sub.wait()
 
 
 def test_real_time_factor_is_followed(probe, start_node):

@@ -130,8 +130,11 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
     got, matched = _subscribe_raw(probe, topic_types, qos)
 
     record = tmp_path / "node.mcap"
+    # exit_ack_timeout_s: at the end the node waits for this subscriber's acknowledgements as long
+    # as the test allows; with the default 5 s a CI run lost the last messages of a topic of the
+    # 2-wagon passage (the subscriber's DDS threads, on a loaded machine, had not acknowledged them)
     node = node_processes(_node_params(site, wagons, record_path=str(record), real_time_factor=1.0,
-                                       workers=workers, start_paused=True))
+                                       workers=workers, start_paused=True, exit_ack_timeout_s=PASSAGE_TIMEOUT_S))
     # paused (computing ahead) until every subscription has matched the node's publisher
     assert probe.spin_until(lambda: matched >= set(topic_types), STARTUP_TIMEOUT_S), (matched, node.log())
     reliable = [t for t in topic_types if t != "/clock"]  # /clock: best effort, depth 1 (ROS convention)
@@ -150,7 +153,7 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
     # the subscriber in this process received those bytes, each once, in order
     in_file = _by_topic(off)
     for topic in reliable:
-        assert [data for data, _ in got[topic]] == [data for _, data in in_file[topic]], topic
+        assert [data for data, _ in got[topic]] == [data for _, data in in_file[topic]], (topic, node.log())
     assert {data for data, _ in got["/clock"]} <= {data for _, data in in_file["/clock"]}
 
     # paced at real_time_factor 1: never ahead of the wall clock (the pacer's target), so the
