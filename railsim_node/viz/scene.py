@@ -304,6 +304,11 @@ class Outputs:
     serve_bind: str | None = None  # host a gRPC server (e.g. "127.0.0.1")
     serve_port: int = 9876
 
+    @property
+    def live(self) -> bool:
+        """A viewer or server gets the scene (not only a file)."""
+        return bool(self.spawn or self.connect_url or self.serve_bind)
+
 
 class Scene:
     """Logs the scene of one run to a rerun recording stream."""
@@ -315,12 +320,13 @@ class Scene:
         self.geometry = geometry
         self.settings = settings or SceneSettings()
         self.outputs = outputs
-        if recording_id is None:
+        if streams is None:
             # Files: the same scenario gives the same id (deterministic); live streams: a fresh id
             # per run, so a viewer shows runs side by side instead of merging them.
-            live = outputs.spawn or outputs.connect_url or outputs.serve_bind
-            recording_id = str(uuid.uuid4()) if live else f"{geometry.name}-{geometry.scenario_key}"
-        self.streams = streams if streams is not None else Streams.new(recording_id)
+            if recording_id is None:
+                recording_id = str(uuid.uuid4()) if outputs.live else f"{geometry.name}-{geometry.scenario_key}"
+            streams = Streams.new(recording_id)
+        self.streams = streams
         self.rec = self.streams.data
         self.frames_logged = 0
         self.samples_logged = 0
@@ -331,8 +337,7 @@ class Scene:
         self._viewer: Viewer | None = None  # a spawned viewer stays open after close()
         self._attach(outputs)
         # An .rrd alone (simulate --rrd, view): its disk is watched, see DiskRoom.
-        live = outputs.spawn or outputs.connect_url or outputs.serve_bind
-        self._room = DiskRoom(outputs.save_path) if outputs.save_path is not None and not live else None
+        self._room = DiskRoom(outputs.save_path) if outputs.save_path is not None and not outputs.live else None
         self._log_static()
 
     # --- outputs ------------------------------------------------------------------------------
@@ -613,7 +618,7 @@ class Scene:
         it stopped: on the same streams (see Streams), the file sink replaced, which closes the
         old file with its footer; the same recording id, so a viewer opening the files together
         shows one run; the decimation's phase and the vehicle's reference carried over."""
-        if self.outputs.spawn or self.outputs.connect_url or self.outputs.serve_bind:
+        if self.outputs.live:
             raise ValueError("only a scene saved to a file alone can go on in another file")
         flush_to_file(self.rec, self.outputs.save_path)  # a writer that failed raises here, naming the file
         nxt = Scene(self.geometry, Outputs(save_path=Path(save_path)), self.settings, streams=self.streams)

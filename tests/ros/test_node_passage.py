@@ -37,6 +37,7 @@ INSTRUMENT_RATE_HZ = 1000.0  # a few thousand messages a second
 # default depth is the documented QoS (docs/ros.md), not what this file tests.
 INSTRUMENT_HISTORY = 10_000
 PASSAGE_TIMEOUT_S = 600.0  # computing the wagon's group under the load of other jobs, then playing it
+TAKE_TIMEOUT_S = 120.0  # one Python thread taking tens of thousands of messages on a loaded machine
 RAILSIM = Path(sys.executable).with_name("railsim")
 
 
@@ -143,7 +144,8 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
     assert probe.spin_until(lambda: node.proc.poll() is not None, PASSAGE_TIMEOUT_S), node.log()
     assert node.wait(0) == 0, node.log()
     total = sum(1 for m in off if m[0] in reliable)
-    probe.spin_until(lambda: sum(len(got[t]) for t in reliable) >= total, 30)
+    # what the node's writers delivered before it exited is in this process's readers: taken here
+    probe.spin_until(lambda: sum(len(got[t]) for t in reliable) >= total, TAKE_TIMEOUT_S)
 
     # the node's recording: every message of the offline file, same topic, log time and bytes, in
     # the same order; only /diagnostics (the node's own wall-clock figures) is added
@@ -153,7 +155,8 @@ def test_the_node_plays_the_passage_with_the_offline_bytes_at_real_time(probe, n
     # the subscriber in this process received those bytes, each once, in order
     in_file = _by_topic(off)
     for topic in reliable:
-        assert [data for data, _ in got[topic]] == [data for _, data in in_file[topic]], (topic, node.log())
+        assert [data for data, _ in got[topic]] == [data for _, data in in_file[topic]], (
+            topic, len(got[topic]), len(in_file[topic]), node.log())
     assert {data for data, _ in got["/clock"]} <= {data for _, data in in_file["/clock"]}
 
     # paced at real_time_factor 1: never ahead of the wall clock (the pacer's target), so the
