@@ -76,7 +76,8 @@ def test_every_sample_once_in_order_with_clock(probe, start_node, builder):
 
 
 # A reliable SAMPLE_TOPIC reader in another process: "ready" once the node has matched it (the
-# probe's handshake: the node answered a client made after the reader), then it waits to be stopped.
+# probe's handshake: the node answered a client made after the reader; "no answer" if it did not
+# within the start-up timeout), then it waits to be stopped.
 SUBSCRIBER = """
 import sys, time
 import rclpy
@@ -88,13 +89,14 @@ node = rclpy.create_node("slow_subscriber")
 node.create_subscription(WrenchStamped, sys.argv[1], lambda m: None,
                          QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
 client = node.create_client(ListParameters, "/railsim_node/list_parameters")
-client.wait_for_service(timeout_sec=120)
-while True:
-    future = client.call_async(ListParameters.Request())
-    rclpy.spin_until_future_complete(node, future, timeout_sec=2)
-    if future.done():
-        break
-print("ready", flush=True)
+end = time.monotonic() + float(sys.argv[2])
+answered = False
+while not answered and time.monotonic() < end:
+    if client.wait_for_service(timeout_sec=1.0):
+        future = client.call_async(ListParameters.Request())  # asked again while an answer is lost
+        rclpy.spin_until_future_complete(node, future, timeout_sec=2)
+        answered = future.done()
+print("ready" if answered else "no answer", flush=True)
 while True:
     time.sleep(1)
 """
@@ -104,7 +106,7 @@ def test_a_subscriber_slower_than_exit_ack_timeout_is_named_at_exit(probe, start
     """At duration_s the node waits exit_ack_timeout_s for its reliable subscribers; one that has
     not acknowledged by then (here stopped with SIGSTOP: it acknowledges nothing) may miss the last
     messages, and the node says so, naming the topic, and still exits 0."""
-    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, SAMPLE_TOPIC], env=ros_env[1],
+    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, SAMPLE_TOPIC, str(STARTUP_TIMEOUT_S)], env=ros_env[1],
                            stdout=subprocess.PIPE, text=True)
     try:
         node = start_node(start_paused=True, exit_ack_timeout_s=1.0)
