@@ -133,6 +133,15 @@ class Probe:
         self.rclpy.shutdown(context=self.ctx)
 
 
+READER = Path(__file__).with_name("reliable_reader.py")
+
+
+def reliable_reader(env: dict, topic: str, node: str, count: int = 0, timeout_s: float = 60.0) -> subprocess.Popen:
+    """tests/reliable_reader.py in a subprocess, its stdout a text pipe (what it prints: see there)."""
+    return subprocess.Popen([sys.executable, str(READER), topic, node, str(count), str(timeout_s)], env=env,
+                            stdout=subprocess.PIPE, text=True)
+
+
 def _ros_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"

@@ -28,17 +28,15 @@ from pathlib import Path
 from typing import Callable, Iterable, Iterator
 
 import yaml
-from rclpy.duration import Duration
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from . import schemas
-from .qos import playback_qos
+from .qos import playback_qos, wait_for_acks
 from .reader import RawMessage, Recording, RecordingReadError
 
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
 BUSY_WAIT_S = 0.002
 ACK_TIMEOUT_S = 5.0  # without --wait-for-all-acked, a subscriber slower than this is not waited for
-ACK_SLICE_S = 0.1
 
 
 def _finite(value: float, low: float, inclusive: bool) -> bool:
@@ -342,22 +340,9 @@ class Player:
         return self.stats
 
     def wait_for_acks(self, timeout_s: float | None = ACK_TIMEOUT_S) -> list[str]:
-        """Before the node goes away: wait (at most timeout_s in all; None: for as long as it
-        takes) until reliable subscribers have acknowledged everything; the topics that did not.
-        A process that exits right after its last publish otherwise takes the unacknowledged
-        tail with it (DDS drops a destroyed writer's history). Waits in short slices so that
-        Ctrl-C still ends a wait without a timeout."""
-        deadline = None if timeout_s is None else time.monotonic() + timeout_s
-        late = []
-        for topic, pub in self.publishers.items():
-            while True:
-                left = ACK_SLICE_S if deadline is None else min(ACK_SLICE_S, deadline - time.monotonic())
-                if pub.wait_for_all_acked(Duration(nanoseconds=int(max(left, 0.0) * 1e9))):
-                    break
-                if deadline is not None and time.monotonic() >= deadline:
-                    late.append(topic)
-                    break
-        return late
+        """Before the node goes away: recording.qos.wait_for_acks for every topic played (None:
+        no timeout; Ctrl-C still ends the wait, between two of its slices)."""
+        return wait_for_acks(self.publishers, timeout_s)
 
     def best_effort_topics(self) -> list[str]:
         """Topics whose publishers get no acknowledgements (--wait-for-all-acked cannot wait)."""

@@ -4,12 +4,17 @@ are read too."""
 
 from __future__ import annotations
 
+import time
+from typing import Callable, Mapping
+
 import yaml
 from rclpy.duration import Duration
+from rclpy.publisher import Publisher
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile,
                        ReliabilityPolicy)
 
 INFINITE_NS = 2**63 - 1
+ACK_SLICE_S = 0.1  # a wait for acknowledgements looks this often whether it was asked to stop
 _POLICIES = {
     "history": HistoryPolicy,
     "reliability": ReliabilityPolicy,
@@ -108,16 +113,24 @@ def playback_qos(profiles: list[QoSProfile]) -> QoSProfile:
         liveliness_lease_duration=base.liveliness_lease_duration)
 
 
-def wait_for_acks(publishers, timeout_s: float) -> list[str]:
-    """Wait (at most timeout_s in all) until reliable subscribers have acknowledged everything
-    the publishers sent; the topics whose subscribers had not. A process that exits right after
-    its last publish otherwise takes the unacknowledged tail of a burst with it (DDS drops a
-    destroyed writer's history)."""
-    import time
-    deadline = time.monotonic() + timeout_s
-    late = []
-    for pub in publishers:
-        left = max(0.0, deadline - time.monotonic())
-        if not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
-            late.append(pub.topic_name)
-    return late
+def wait_for_acks(publishers: Mapping[str, Publisher], timeout_s: float | None,
+                  keep_waiting: Callable[[], bool] = lambda: True) -> list[str]:
+    """Wait (at most timeout_s in all; None: as long as it takes) until reliable subscribers have
+    acknowledged everything the publishers ({topic: publisher}) sent; the topics whose subscribers
+    had not when the time was up or keep_waiting() turned false. A process that exits right after
+    its last publish otherwise takes the unacknowledged tail with it (DDS drops a destroyed
+    writer's history)."""
+    deadline = None if timeout_s is None else time.monotonic() + timeout_s
+    return [topic for topic, pub in publishers.items() if not _acked(pub, deadline, keep_waiting)]
+
+
+def _acked(pub: Publisher, deadline: float | None, keep_waiting: Callable[[], bool]) -> bool:
+    # In slices: rmw's wait does not return at a signal (a SIGINT that shut the context down left
+    # a node waiting out its hour), so a stop is looked for between slices.
+    while keep_waiting():
+        left = ACK_SLICE_S if deadline is None else min(ACK_SLICE_S, deadline - time.monotonic())
+        if pub.wait_for_all_acked(Duration(nanoseconds=int(max(left, 0.0) * 1e9))):
+            return True
+        if deadline is not None and time.monotonic() >= deadline:
+            return False
+    return False

@@ -32,7 +32,7 @@ from rclpy.node import Node
 from rclpy._rclpy_pybind11 import RCLError
 from std_srvs.srv import Trigger
 
-from ..recording.qos import wait_for_acks
+from ..recording.qos import ACK_SLICE_S, wait_for_acks
 from ..recording.writer import RecordingError
 from ..sim import ParameterError, SimulationError
 from ..viz.allocator import configure_rerun_allocator
@@ -380,10 +380,19 @@ def _ignore(signum, frame) -> None:
 
 def _wait_for_acks(node: RailsimNode) -> None:
     """What a subscriber slower than exit_ack_timeout_s has not acknowledged goes with the node's
-    writers: say which topics, rather than let it go unnoticed."""
+    writers: say which topics, rather than let it go unnoticed. A wait longer than a moment is
+    announced (a node that does not exit says why) and ends at a signal."""
     timeout_s = node.get_parameter("exit_ack_timeout_s").value
-    late = wait_for_acks(node.publishers, timeout_s)
-    if late:
+    publishers = {pub.topic_name: pub for pub in node.publishers}
+    late = wait_for_acks(publishers, min(timeout_s, ACK_SLICE_S))
+    if late and timeout_s > ACK_SLICE_S:
+        node.get_logger().info(f"waiting up to {timeout_s:g} s (exit_ack_timeout_s) for reliable subscribers of "
+                               f"{', '.join(late)} to acknowledge the last messages")
+        late = wait_for_acks({t: publishers[t] for t in late}, timeout_s - ACK_SLICE_S, rclpy.ok)
+    if late and not rclpy.ok():
+        node.get_logger().warning(f"stopped while reliable subscribers had not acknowledged the last messages "
+                                  f"of {', '.join(late)}: they may miss them")
+    elif late:
         node.get_logger().warning(
             f"reliable subscribers had not acknowledged the last messages of {', '.join(late)} within "
             f"exit_ack_timeout_s = {timeout_s:g} s: they may miss them (a larger exit_ack_timeout_s waits longer)")

@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import signal
 import subprocess
-import sys
 import time
 
 import pytest
+from ros_common import reliable_reader
 from recording_helpers import FLOAT_S, RAILSIM, REPO, SPIN_S, ReplayControl, SteppedClock, synthetic_file
 
 from railsim_node.cli import main as railsim_main
@@ -217,43 +217,13 @@ def test_qos_override_replaces_the_recorded_profile(ros, ros_env, tmp_path, repl
 
 
 # -- --wait-for-all-acked ----------------------------------------------------------------------
-SUBSCRIBER = """
-import sys
-import rclpy
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-from geometry_msgs.msg import WrenchStamped
-from std_srvs.srv import Trigger
-rclpy.init()
-node = rclpy.create_node("acking_subscriber")
-got = []
-node.create_subscription(WrenchStamped, "/f", got.append, QoSProfile(depth=10000, reliability=ReliabilityPolicy.RELIABLE))
-client = node.create_client(Trigger, "/railsim_replay/is_paused")  # the handshake, after the reader
-assert client.wait_for_service(timeout_sec=60)
-for _ in range(30):  # asked again while an answer is lost (see _Control)
-    future = client.call_async(Trigger.Request())
-    rclpy.spin_until_future_complete(node, future, timeout_sec=2)
-    if future.done():
-        break
-print("ready" if future.done() else "no answer", flush=True)
-while len(got) < int(sys.argv[1]):
-    rclpy.spin_once(node, timeout_sec=0.1)
-print(len(got), flush=True)
-"""
-
-
-def _acking_subscriber(env, n):
-    """A reliable /f subscriber in another process; it prints "ready" once the replay has matched
-    it (the handshake of the module docstring), the count once it has n messages, and exits."""
-    return subprocess.Popen([sys.executable, "-c", SUBSCRIBER, str(n)], env=env, stdout=subprocess.PIPE, text=True)
-
-
 def _replay_with_a_stopped_reader(ros, env, tmp_path, replays, timeout_ms):
     """A paused replay of 50 /f messages with --wait-for-all-acked timeout_ms, the probe's reader
     and a reliable reader in another process, stopped (SIGSTOP) once the replay has matched it:
     it acknowledges nothing until SIGCONT. (probe's messages, reader process, replay process, _Control)"""
     path = synthetic_file(tmp_path / "w.mcap", n=50, spacing_ns=1_000_000)
     got = ros.subscribe_raw({"/f": WRENCH})
-    sub = _acking_subscriber(env, 50)
+    sub = reliable_reader(env, "/f", "/railsim_replay", count=50)
     replays.append(sub)
     proc, ctl = _start(ros, env, path, "--topics", "/f", "--wait-for-all-acked", timeout_ms)
     replays.append(proc)

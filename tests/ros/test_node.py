@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import signal
-import subprocess
-import sys
 import time
 
 import pytest
 import yaml
 
+from ros_common import reliable_reader
 from ros_harness import FAST, STARTUP_TIMEOUT_S, builder_for
 
 NS = 1_000_000_000
@@ -75,50 +74,47 @@ def test_every_sample_once_in_order_with_clock(probe, start_node, builder):
     assert diag["state"] == "done" and float(diag["sim_time_s"]) == pytest.approx(FAST["duration_s"])
 
 
-# A reliable SAMPLE_TOPIC reader in another process: "ready" once the node has matched it (the
-# probe's handshake: the node answered a client made after the reader; "no answer" if it did not
-# within the start-up timeout), then it waits to be stopped.
-SUBSCRIBER = """
-import sys, time
-import rclpy
-from geometry_msgs.msg import WrenchStamped
-from rcl_interfaces.srv import ListParameters
-from rclpy.qos import QoSProfile, ReliabilityPolicy
-rclpy.init()
-node = rclpy.create_node("slow_subscriber")
-node.create_subscription(WrenchStamped, sys.argv[1], lambda m: None,
-                         QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE))
-client = node.create_client(ListParameters, "/railsim_node/list_parameters")
-end = time.monotonic() + float(sys.argv[2])
-answered = False
-while not answered and time.monotonic() < end:
-    if client.wait_for_service(timeout_sec=1.0):
-        future = client.call_async(ListParameters.Request())  # asked again while an answer is lost
-        rclpy.spin_until_future_complete(node, future, timeout_sec=2)
-        answered = future.done()
-print("ready" if answered else "no answer", flush=True)
-while True:
-    time.sleep(1)
-"""
+@pytest.fixture
+def past_a_stopped_reader(probe, start_node, ros_env):
+    """start(**params) -> the node (start_paused, params), resumed once a reliable SAMPLE_TOPIC
+    reader in another process was matched and then stopped with SIGSTOP: it acknowledges nothing.
+    The reader is killed afterwards."""
+    readers = []
 
-
-def test_a_subscriber_slower_than_exit_ack_timeout_is_named_at_exit(probe, start_node, ros_env):
-    """At duration_s the node waits exit_ack_timeout_s for its reliable subscribers; one that has
-    not acknowledged by then (here stopped with SIGSTOP: it acknowledges nothing) may miss the last
-    messages, and the node says so, naming the topic, and still exits 0."""
-    sub = subprocess.Popen([sys.executable, "-c", SUBSCRIBER, SAMPLE_TOPIC, str(STARTUP_TIMEOUT_S)], env=ros_env[1],
-                           stdout=subprocess.PIPE, text=True)
-    try:
-        node = start_node(start_paused=True, exit_ack_timeout_s=1.0)
-        assert sub.stdout.readline().strip() == "ready", node.log()
-        sub.send_signal(signal.SIGSTOP)
+    def start(**params):
+        readers.append(reliable_reader(ros_env[1], SAMPLE_TOPIC, "/railsim_node", timeout_s=STARTUP_TIMEOUT_S))
+        node = start_node(start_paused=True, **params)
+        assert readers[-1].stdout.readline().strip() == "ready", node.log()
+        readers[-1].send_signal(signal.SIGSTOP)
         assert probe.trigger("resume").success
-        assert node.wait(60) == 0, node.log()
-        warnings = [ln for ln in node.log().splitlines() if "exit_ack_timeout_s = 1 s" in ln]
-        assert len(warnings) == 1 and SAMPLE_TOPIC in warnings[0], node.log()
-    finally:
-        sub.kill()
-        sub.wait()
+        return node
+
+    yield start
+    for reader in readers:
+        reader.kill()
+        reader.wait()
+
+
+def test_a_subscriber_slower_than_exit_ack_timeout_is_named_at_exit(past_a_stopped_reader):
+    """At duration_s the node waits exit_ack_timeout_s for its reliable subscribers; one that has
+    not acknowledged by then may miss the last messages, and the node says so, naming the topic,
+    and still exits 0."""
+    node = past_a_stopped_reader(exit_ack_timeout_s=1.0)
+    assert node.wait(60) == 0, node.log()
+    warnings = [ln for ln in node.log().splitlines() if "exit_ack_timeout_s = 1 s" in ln]
+    assert len(warnings) == 1 and SAMPLE_TOPIC in warnings[0], node.log()
+
+
+@pytest.mark.parametrize("stop", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_stop_ends_the_wait_for_a_subscriber_that_acknowledges_nothing(probe, past_a_stopped_reader, stop):
+    """exit_ack_timeout_s may be an hour: a signal while the node waits that long ends the wait,
+    and the node exits 0, naming the topic it had not heard back on."""
+    node = past_a_stopped_reader(exit_ack_timeout_s=3600.0)
+    assert probe.spin_until(lambda: "waiting up to 3600 s" in node.log(), 60), node.log()
+    node.signal(stop)
+    assert node.wait(60) == 0, node.log()
+    stopped = [ln for ln in node.log().splitlines() if "stopped while" in ln]
+    assert len(stopped) == 1 and SAMPLE_TOPIC in stopped[0], node.log()
 
 
 def test_real_time_factor_is_followed(probe, start_node):
